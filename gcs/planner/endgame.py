@@ -19,6 +19,7 @@ floor decides when a cell has been looked at enough).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,9 +36,13 @@ class Segment:
     mass: float
 
 
-def lane_segments(grid: Grid, field: np.ndarray, side_m: float, floor: float) -> list[Segment]:
-    """Lane segments over the cells of ``field`` above ``floor`` (an absolute value)."""
-    along_x = grid.width_m >= grid.height_m
+def lane_segments(
+    grid: Grid, field: np.ndarray, side_m: float, floor: float, *, along_x: bool | None = None
+) -> list[Segment]:
+    """Lane segments over the cells of ``field`` above ``floor`` (an absolute value); lanes
+    run along x if ``along_x`` (default: along the map's long axis)."""
+    if along_x is None:
+        along_x = grid.width_m >= grid.height_m
     f = field if along_x else field.T
     c = grid.cell_m
     length_m = grid.width_m if along_x else grid.height_m
@@ -81,6 +86,57 @@ def _sweep_span(j0: int, j1: int, c: float, side_m: float, length_m: float):
     return float(np.clip(u0, lo, hi)), float(np.clip(u1, lo, hi))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Slab:
+    """One vehicle's share of the remaining work: a band of whole lanes."""
+
+    mask: np.ndarray  # (rows, cols) cells of the band
+    along_x: bool  # direction of the lanes inside it (the band's long side)
+
+
+def work_slab(
+    grid: Grid,
+    active: np.ndarray,
+    own_id: int,
+    anchors_xy_m: Mapping[int, np.ndarray],
+    side_m: float,
+) -> Slab:
+    """Split the map across its long axis into one band per vehicle in ``anchors_xy_m``
+    (own id included), each holding the same number of ``active`` cells, and return
+    ``own_id``'s band.
+
+    Bands are made of whole lane widths and handed out in the order of the vehicles'
+    anchors along the split axis (ties: lowest id first). Anchors are the mission's start
+    points, known to every vehicle before take-off, so every vehicle ranks the fleet the
+    same way and the ranking does not flicker as vehicles move. Every vehicle computes
+    the split from the belief it holds; the bands follow the work as it is done, so a
+    vehicle that finishes early takes lanes from its neighbours' edges.
+    """
+    split_x = grid.width_m >= grid.height_m
+    axis = 0 if split_x else 1
+    order = sorted(anchors_xy_m, key=lambda k: (float(anchors_xy_m[k][axis]), k))
+    rank, n = order.index(own_id), len(order)
+    lane_cells = max(1, int(round(side_m / grid.cell_m)))
+    per_line = active.sum(axis=0 if split_x else 1).astype(np.float64)
+    n_units = int(np.ceil(per_line.size / lane_cells))
+    work = np.add.reduceat(per_line, np.arange(0, per_line.size, lane_cells))
+    total = float(work.sum())
+    if total <= 0.0:
+        owner = np.minimum((np.arange(n_units) + 0.5) * n // n_units, n - 1)
+    else:
+        mid = np.cumsum(work) - 0.5 * work
+        owner = np.minimum(np.floor(mid / total * n), n - 1).astype(int)
+    mine = np.repeat(owner == rank, lane_cells)[: per_line.size]
+    mask = np.zeros(grid.shape, dtype=bool)
+    if split_x:
+        mask[:, mine] = True
+    else:
+        mask[mine, :] = True
+    band_m = mine.sum() * grid.cell_m
+    other_m = grid.height_m if split_x else grid.width_m
+    return Slab(mask=mask, along_x=(band_m >= other_m) == split_x)
+
+
 def best_segment(
     segments: list[Segment], p_xy_m: np.ndarray, side_m: float
 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -119,3 +175,4 @@ def order_segments(
         route += [a, b]
         p = b
     return np.asarray(route).reshape(-1, 2)
+

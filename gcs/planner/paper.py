@@ -34,7 +34,7 @@ from scipy.ndimage import maximum_filter, uniform_filter
 from gcs.planner.base import Plan, VehicleState, other_peers
 from gcs.planner.belief import Belief
 from gcs.planner.config import SearchSettings
-from gcs.planner.endgame import best_segment, lane_segments
+from gcs.planner.endgame import best_segment, lane_segments, work_slab
 from gcs.planner.grid import Grid
 from gcs.planner.lookahead import TreeParams, TreeResult, expand_tree
 from gcs.planner.rays import HalfPlanes, RayCaster, RayPyramid
@@ -83,8 +83,10 @@ def footprint_mass(grid: Grid, field: np.ndarray, p_xy_m: np.ndarray, side_m: fl
 class LookaheadPlanner:
     """One vehicle's planner after the paper; holds only its fallback commitment."""
 
-    def __init__(self, grid: Grid, settings: SearchSettings, *, vehicle_id: int):
+    def __init__(self, grid: Grid, settings: SearchSettings, *, vehicle_id: int,
+                 starts_xy_m: Mapping[int, np.ndarray] | None = None):
         self.grid = grid
+        self.starts_xy_m = {} if starts_xy_m is None else dict(starts_xy_m)
         self.settings = settings
         self.vehicle_id = vehicle_id
         self.rays = RayCaster(grid, settings.n_rays)
@@ -162,15 +164,21 @@ class LookaheadPlanner:
         metre than the tree's best branch (module gcs.planner.endgame); None: the
         tree leads."""
         p = np.asarray(state.p_xy_m, dtype=np.float64)
-        field = np.where(own_region(self.grid, self.vehicle_id, p, peers), belief.values, 0.0)
         floor = self.settings.endgame_floor / belief.values.size  # of the prior's mean cell
         side = self.settings.sensor_side_m
-        segments = lane_segments(self.grid, field, side, floor)
-        if not segments:  # own region exhausted: help with what is left anywhere
-            segments = lane_segments(self.grid, belief.values, side, floor)
+        field, along = belief.values, None
+        if peers:  # this vehicle's band of the work; lanes along the band's long side
+            known = {self.vehicle_id: p, **peers}
+            anchors = {k: self.starts_xy_m.get(k, q) for k, q in known.items()}
+            slab = work_slab(self.grid, belief.values > floor, self.vehicle_id, anchors, side)
+            field, along = np.where(slab.mask, belief.values, 0.0), slab.along_x
+        segments = lane_segments(self.grid, field, side, floor, along_x=along)
+        if not segments:  # own band exhausted: help with what is left anywhere
+            field = belief.values
+            segments = lane_segments(self.grid, field, side, floor)
             if not segments:
                 return None
-        if self._route is not None and not self._route.done:
+        if self._route is not None and not self._route.done and self._still_mine(field, floor):
             plan = self._route.plan(now_s, state, mode="sweep")
             if plan is not None:
                 return plan
@@ -183,6 +191,15 @@ class LookaheadPlanner:
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         return self._route.plan(now_s, state, mode="sweep")
+
+    def _still_mine(self, field: np.ndarray, floor: float) -> bool:
+        """Whether the segment being swept still ends on work of this vehicle's share
+        (``field``): the share moves when peers are first heard, join or vanish, and a
+        peer may have swept the rest of the lane."""
+        end = self._route.waypoints[-1]
+        rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
+                                             self.settings.sensor_side_m)
+        return bool((field[rows, cols] > floor).any())
 
     def _pyramid(self, belief: Belief) -> np.ndarray:
         """The ray pyramid of ``belief``, refreshed from its changed rectangles."""

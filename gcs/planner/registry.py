@@ -11,7 +11,9 @@ from gcs.planner.paper import LookaheadPlanner
 Factory = Callable[[PlannerContext], Planner]
 
 _FACTORIES: dict[str, Factory] = {
-    "lookahead": lambda ctx: LookaheadPlanner(ctx.grid, ctx.settings, vehicle_id=ctx.vehicle_id),
+    "lookahead": lambda ctx: LookaheadPlanner(
+        ctx.grid, ctx.settings, vehicle_id=ctx.vehicle_id, starts_xy_m=ctx.starts_xy_m
+    ),
     # the paper's method alone, as published: no endgame (for side-by-side tables)
     "lookahead-paper": lambda ctx: LookaheadPlanner(
         ctx.grid, replace(ctx.settings, endgame="off"), vehicle_id=ctx.vehicle_id

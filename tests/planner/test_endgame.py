@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from gcs.planner.belief import Belief
-from gcs.planner.endgame import best_segment, lane_segments, order_segments
+from gcs.planner.endgame import best_segment, lane_segments, order_segments, work_slab
 from gcs.planner.grid import Grid
 
 
@@ -51,3 +51,41 @@ def test_the_next_segment_is_the_most_belief_per_metre():
     segs = lane_segments(grid, field, 5.0, floor=0.0)
     entry, _, _ = best_segment(segs, np.array([15.0, 2.5]), 5.0)
     assert entry[1] == 42.5
+
+
+@pytest.mark.parametrize("shape", [(60, 160), (160, 60), (37, 53)])
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_work_bands_are_disjoint_cover_the_map_and_share_the_work(shape, n):
+    """Vehicles holding the same belief split it into disjoint bands of whole lanes, so
+    two of them never sweep the same remnants, and each band holds about 1/n of the
+    work (to within one lane's worth)."""
+    rng = np.random.default_rng(n)
+    grid = Grid(*shape, 1.0)
+    active = rng.random(shape) < 0.6
+    anchors = {10 + k: np.array([rng.uniform(0, grid.width_m), rng.uniform(0, grid.height_m)])
+               for k in range(n)}
+    masks = [work_slab(grid, active, vid, anchors, 5.0).mask for vid in anchors]
+    assert np.array_equal(np.sum(masks, axis=0), np.ones(shape))
+    split_x = grid.width_m >= grid.height_m
+    per_line = active.sum(axis=0 if split_x else 1)
+    lane_work = np.add.reduceat(per_line, np.arange(0, per_line.size, 5)).max()
+    for m in masks:
+        assert abs(active[m].sum() - active.sum() / n) <= lane_work
+        lines = m.any(axis=0 if split_x else 1)
+        starts = np.flatnonzero(np.diff(np.r_[0, lines.astype(int)]) == 1)
+        assert len(starts) <= 1  # one contiguous band
+        if len(starts):
+            assert starts[0] % 5 == 0  # whole lanes: cut on multiples of S
+
+
+def test_bands_follow_the_anchor_order_and_run_lanes_along_their_long_side():
+    grid = Grid(120, 160, 1.0)
+    active = np.ones(grid.shape, dtype=bool)
+    anchors = {1: np.array([150.0, 2.5]), 2: np.array([10.0, 2.5]), 3: np.array([80.0, 2.5])}
+    cols = {vid: np.flatnonzero(work_slab(grid, active, vid, anchors, 5.0).mask[0])
+            for vid in anchors}
+    assert cols[2].max() < cols[3].min() and cols[3].max() < cols[1].min()
+    slab = work_slab(grid, active, 2, anchors, 5.0)
+    assert not slab.along_x  # a band about 53 m wide and 120 m tall: lanes run north
+    alone = work_slab(grid, active, 2, {2: anchors[2]}, 5.0)
+    assert alone.mask.all() and alone.along_x
