@@ -164,21 +164,12 @@ class LookaheadPlanner:
         metre than the tree's best branch (module gcs.planner.endgame); None: the
         tree leads."""
         p = np.asarray(state.p_xy_m, dtype=np.float64)
-        floor = self.settings.endgame_floor / belief.values.size  # of the prior's mean cell
         side = self.settings.sensor_side_m
-        field, along = belief.values, None
-        if peers:  # this vehicle's band of the work; lanes along the band's long side
-            known = {self.vehicle_id: p, **peers}
-            anchors = {k: self.starts_xy_m.get(k, q) for k, q in known.items()}
-            slab = work_slab(self.grid, belief.values > floor, self.vehicle_id, anchors, side)
-            field, along = np.where(slab.mask, belief.values, 0.0), slab.along_x
-        segments = lane_segments(self.grid, field, side, floor, along_x=along)
-        if not segments:  # own band exhausted: help with what is left anywhere
-            field = belief.values
-            segments = lane_segments(self.grid, field, side, floor)
-            if not segments:
-                return None
-        if self._route is not None and not self._route.done and self._still_mine(field, floor):
+        segments, field, floor = self._work(p, peers, belief)
+        if not segments:
+            return None
+        route = self._route
+        if route is not None and not route.done and self._still_mine(peers, field, floor):
             plan = self._route.plan(now_s, state, mode="sweep")
             if plan is not None:
                 return plan
@@ -192,10 +183,36 @@ class LookaheadPlanner:
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         return self._route.plan(now_s, state, mode="sweep")
 
-    def _still_mine(self, field: np.ndarray, floor: float) -> bool:
+    def _work(self, p: np.ndarray, peers, belief: Belief):
+        """(lane segments, the field they cover, its floor) of what to sweep next: the
+        vehicle's own band, else (its band done) anywhere; first the cells above
+        ``endgame_floor``, and once those are all swept, every cell still holding
+        belief (a target can hide in ground the prior rates near zero)."""
+        side = self.settings.sensor_side_m
+        f = self.settings.endgame_floor / belief.values.size
+        for floor in (f, 0.0):
+            field, along = belief.values, None
+            if peers:  # this vehicle's band of the work; lanes along the band's long side
+                known = {self.vehicle_id: p, **peers}
+                anchors = {k: self.starts_xy_m.get(k, q) for k, q in known.items()}
+                slab = work_slab(self.grid, belief.values > floor, self.vehicle_id, anchors,
+                                 side)
+                field, along = np.where(slab.mask, belief.values, 0.0), slab.along_x
+            segments = lane_segments(self.grid, field, side, floor, along_x=along)
+            if segments:
+                return segments, field, floor
+            segments = lane_segments(self.grid, belief.values, side, floor)
+            if segments:
+                return segments, belief.values, floor
+        return [], belief.values, 0.0
+
+    def _still_mine(self, peers, field: np.ndarray, floor: float) -> bool:
         """Whether the segment being swept still ends on work of this vehicle's share
-        (``field``): the share moves when peers are first heard, join or vanish, and a
-        peer may have swept the rest of the lane."""
+        (``field``). Only peers change that: the share moves when they are first heard,
+        join or vanish, and one may sweep the lane's end. Alone, a vehicle flies every
+        segment it chose to its end."""
+        if not peers:
+            return True
         end = self._route.waypoints[-1]
         rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
                                              self.settings.sensor_side_m)
