@@ -107,3 +107,38 @@ def test_endgame_off_keeps_the_paper_fallback():
     prior[60:65, 10:90] = 1.0
     planner = LookaheadPlanner(grid, PAPER, vehicle_id=1)
     assert planner.step(0.0, _state((50.0, 10.0)), {}, Belief(grid, prior)).mode == "fallback"
+
+
+def test_after_the_floor_pass_the_endgame_sweeps_the_low_prior_ground_too():
+    """Once every cell above the floor is swept, what belief is left (ground the prior
+    rates near zero, where a target can still hide) is swept lane by lane as well,
+    never handed back to the tree and its fallback."""
+    grid = Grid(100, 100, 1.0)
+    prior = np.full(grid.shape, 1e-6)
+    prior[60:65, 10:90] = 1.0
+    belief = Belief(grid, prior)
+    planner = LookaheadPlanner(grid, SearchSettings(), vehicle_id=1)
+    assert planner.step(0.0, _state((50.0, 10.0)), {}, belief).mode == "sweep"
+    for x in np.arange(10.0, 91.0, 1.0):
+        belief.observe(x, 62.5, 5.0)  # the dense lane is done
+    assert belief.remaining > 0 and belief.values.max() < 0.05 / belief.values.size
+    for t in (10.0, 12.5, 15.0):
+        plan = planner.step(t, _state((88.0, 62.5)), {}, belief)
+        assert plan.mode == "sweep"
+
+
+def test_peers_split_the_endgame_into_disjoint_bands():
+    """Two vehicles with the same belief sweep lanes in different halves of the map."""
+    grid = Grid(60, 120, 1.0)
+    prior = np.zeros(grid.shape)
+    prior[40:, :] = 1.0  # beyond the tree's reach from the starts
+    starts = {1: np.array([10.0, 2.5]), 2: np.array([110.0, 2.5])}
+    ends = {}
+    for vid, other in ((1, 2), (2, 1)):
+        planner = LookaheadPlanner(grid, SearchSettings(), vehicle_id=vid, starts_xy_m=starts)
+        state = VehicleState(id=vid, t_s=0.0, p_xy_m=starts[vid], v_xy_mps=np.zeros(2),
+                             a_xy_mps2=np.zeros(2))
+        plan = planner.step(0.0, state, {other: starts[other]}, Belief(grid, prior))
+        assert plan.mode == "sweep"
+        ends[vid] = planner._route.waypoints
+    assert ends[1][:, 0].max() < 60.0 < ends[2][:, 0].min()
