@@ -108,6 +108,9 @@ class ArduPilotAutopilot(Autopilot):
             return None
         return _BY_NUMBER.get(int(main))
 
+    def decode_custom_mode(self, base_mode: int, custom_mode: int) -> Mode | None:
+        return self.decode_mode(base_mode, custom_mode, 0)
+
     def arm_refusal(self, t_s: float) -> str | None:
         if self.mode in (Mode.RTL, Mode.LAND):
             return "mode not armable"

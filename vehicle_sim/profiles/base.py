@@ -153,6 +153,10 @@ class Autopilot:
         """DO_SET_MODE parameters to a mode (None if unknown)."""
         raise NotImplementedError
 
+    def decode_custom_mode(self, base_mode: int, custom_mode: int) -> Mode | None:
+        """SET_MODE's (base_mode, custom_mode) to a mode (None if unknown)."""
+        raise NotImplementedError
+
     def mode_refusal(self, t_s: float, mode: Mode) -> str | None:
         """Why this mode cannot be entered now (None if it can)."""
         return None

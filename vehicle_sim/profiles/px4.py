@@ -129,6 +129,9 @@ class Px4Autopilot(Autopilot):
                 return mode
         return None
 
+    def decode_custom_mode(self, base_mode: int, custom_mode: int) -> Mode | None:
+        return self.decode_mode(base_mode, (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
     def stream_ok(self, t_s: float) -> bool:
         current = t_s - self._stream_last_s <= STREAM_GAP_MAX_S
         return current and self._stream_last_s - self._stream_start_s > STREAM_MIN_S

@@ -1,0 +1,160 @@
+"""UDP links: connection strings, datagram decoding, routing by target_system.
+
+Connection strings follow pymavlink: ``udpin:HOST:PORT`` listens (``udp:`` is the same)
+and answers every peer that has sent it a valid MAVLink message (at most
+``MAX_PEERS``, the most recent kept); ``udpout:HOST:PORT`` sends to that address from
+an ephemeral port and reads the replies. Port 0 with ``udpin`` binds a free port.
+
+Each datagram is decoded on its own (a truncated datagram cannot corrupt the next).
+A datagram that is not entirely well-formed MAVLink (bad CRC, unknown message, junk or
+a truncated tail) counts as malformed; its good messages, if any, are still used.
+Messages with a ``target_system`` go only to that vehicle (0: to all); several
+vehicles can share one link.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from vehicle_sim.endpoint import VehicleEndpoint
+
+log = logging.getLogger("vehicle_sim")
+MAX_PEERS = 8
+Addr = tuple[str, int]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConnSpec:
+    mode: str  # "udpin" or "udpout"
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.mode}:{self.host}:{self.port}"
+
+    def with_port_offset(self, k: int) -> ConnSpec:
+        return ConnSpec(mode=self.mode, host=self.host, port=self.port + k if self.port else 0)
+
+
+def parse_conn(text: str) -> ConnSpec:
+    """``udpin:HOST:PORT``, ``udp:HOST:PORT`` or ``udpout:HOST:PORT``; raises ValueError."""
+    parts = text.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udp", "udpout"):
+        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {text!r}")
+    mode = "udpout" if parts[0] == "udpout" else "udpin"
+    host = parts[1] or ("0.0.0.0" if mode == "udpin" else "")
+    if not host:
+        raise ValueError(f"udpout needs a host, got {text!r}")
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise ValueError(f"expected a port number, got {parts[2]!r} in {text!r}") from None
+    if not (0 <= port <= 65535) or (port == 0 and mode == "udpout"):
+        raise ValueError(f"port out of range in {text!r}")
+    return ConnSpec(mode=mode, host=host, port=port)
+
+
+def decode_datagram(data: bytes) -> tuple[list, bool]:
+    """The well-formed messages in one datagram, and whether anything in it was malformed."""
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    try:
+        out = parser.parse_buffer(data) or []
+    except Exception:  # noqa: BLE001 - any codec failure is just a malformed datagram
+        return [], True
+    good = [m for m in out if not isinstance(m, mavlink.MAVLink_bad_data)]
+    leftover = len(parser.buf) - parser.buf_index
+    return good, len(good) != len(out) or leftover > 0 or not data
+
+
+class UdpLink(asyncio.DatagramProtocol):
+    """One UDP socket serving one or more vehicle endpoints."""
+
+    def __init__(self, spec: ConnSpec, now: Callable[[], float]) -> None:
+        self.spec = spec
+        self.now = now
+        self.endpoints: dict[int, VehicleEndpoint] = {}
+        self.peers: OrderedDict[Addr, None] = OrderedDict()
+        self.transport: asyncio.DatagramTransport | None = None
+        self.datagrams = 0
+        self.malformed = 0
+        self.messages = 0
+        self.handler_errors = 0
+        self.not_for_us = 0
+
+    async def open(self) -> UdpLink:
+        loop = asyncio.get_running_loop()
+        if self.spec.mode == "udpin":
+            await loop.create_datagram_endpoint(lambda: self,
+                                                local_addr=(self.spec.host, self.spec.port))
+        else:
+            await loop.create_datagram_endpoint(lambda: self,
+                                                remote_addr=(self.spec.host, self.spec.port))
+        return self
+
+    @property
+    def bound(self) -> Addr:
+        assert self.transport is not None
+        host, port = self.transport.get_extra_info("sockname")[:2]
+        return host, port
+
+    def stats(self) -> tuple[int, int]:
+        return self.datagrams, self.malformed
+
+    def connection_made(self, transport) -> None:  # asyncio callback
+        self.transport = transport
+
+    def error_received(self, exc: Exception) -> None:  # e.g. ICMP port unreachable
+        log.debug("udp error on %s: %s", self.spec, exc)
+
+    def send(self, buf: bytes) -> None:
+        if self.transport is None or self.transport.is_closing():
+            return
+        if self.spec.mode == "udpout":
+            self.transport.sendto(buf)
+            return
+        for addr in self.peers:
+            self.transport.sendto(buf, addr)
+
+    def datagram_received(self, data: bytes, addr: Addr) -> None:  # asyncio callback
+        self.datagrams += 1
+        msgs, bad = decode_datagram(data)
+        if bad:
+            self.malformed += 1
+        if msgs and self.spec.mode == "udpin":
+            self.peers[addr] = None
+            self.peers.move_to_end(addr)
+            while len(self.peers) > MAX_PEERS:
+                self.peers.popitem(last=False)
+        t_s = self.now()
+        for msg in msgs:
+            self.messages += 1
+            self._route(msg, t_s)
+
+    def _route(self, msg, t_s: float) -> None:
+        target = getattr(msg, "target_system", 0)
+        if target == 0:
+            chosen = list(self.endpoints.values())
+        else:
+            ep = self.endpoints.get(target)
+            chosen = [ep] if ep is not None else []
+        if not chosen:
+            self.not_for_us += 1
+        for ep in chosen:
+            if msg.get_srcSystem() == ep.sysid and msg.get_srcComponent() in (1, 100):
+                continue  # our own messages echoed back by a router
+            try:
+                ep.handle(msg, t_s)
+            except Exception:  # a bad message must never stop the vehicle
+                self.handler_errors += 1
+                log.exception("error handling %s for system %d", msg.get_type(), ep.sysid)
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
