@@ -4,9 +4,11 @@ A COMMAND_LONG/COMMAND_INT is a *repeat* of the last command with the same id fr
 same sender (system, component) when its parameters are bit-for-bit the same, it comes
 within ``window_s`` of simulated time, and its ``confirmation`` is not lower (a
 duplicated datagram has the same confirmation, a retry after a lost ACK a higher one).
-A repeat is not executed again: the original result is acknowledged again. Anything else
-(other parameters, another command in between with the same id, a confirmation that went
-back down, or a late arrival) is a new command and is executed.
+A repeat of an *accepted* command is not executed again: the original result is
+acknowledged again. A repeat of a refused command is simply tried again (the vehicle's
+state may have changed, and trying is harmless). Anything else (other parameters,
+another command in between with the same id, a confirmation that went back down, or a
+late arrival) is a new command and is executed.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class CommandCache:
                       confirmation: int, t_s: float) -> int | None:
         """The earlier result if this is a repeat, else None."""
         e = self._last.get((sender[0], sender[1], command))
-        if e is None or e.params != params or confirmation < e.confirmation:
+        if e is None or e.params != params or confirmation < e.confirmation or e.result != 0:
             return None
         if t_s - e.t_s > self.window_s:
             return None

@@ -49,6 +49,7 @@ class VehicleEndpoint:
         self.commands = CommandCache()
         self.commands_executed = 0
         self.setpoints_rejected = 0
+        self.telemetry_errors = 0
 
     # ----- outgoing ---------------------------------------------------------------
     def send(self, msg: mavlink.MAVLink_message) -> None:
@@ -61,7 +62,11 @@ class VehicleEndpoint:
                 continue
             due = self._due_s.get(msg_id, t_s)
             if t_s + 1e-9 >= due:
-                self._emit(msg_id, t_s)
+                try:
+                    self._emit(msg_id, t_s)
+                except Exception:  # a telemetry bug must not stop the vehicle
+                    self.telemetry_errors += 1
+                    log.exception("error building message %d", msg_id)
                 due += interval
                 self._due_s[msg_id] = due if due > t_s else t_s + interval
         for severity, text in self.vehicle.autopilot.statustexts:

@@ -44,6 +44,13 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | M.MAV_SYS_STATUS_SENSOR_BATTERY)
 
 
+def _clamp(v: float, lo: int, hi: int) -> int:
+    """An integer field value, saturated to the field's range."""
+    if v != v:  # NaN
+        return lo
+    return int(min(max(v, lo), hi))
+
+
 def boot_ms(t_s: float) -> int:
     return max(0, int(t_s * 1000.0)) & 0xFFFFFFFF
 
@@ -62,8 +69,9 @@ def heartbeat(v: SimVehicle) -> mavlink.MAVLink_message:
 def sys_status(v: SimVehicle, errors_comm: int, drop_rate_cpct: int) -> mavlink.MAVLink_message:
     b = v.battery
     return M.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, 100, int(b.voltage_v * 1000), int(b.current_a * 100),
-        int(round(b.remaining * 100)), min(drop_rate_cpct, 10000), min(errors_comm, UINT16_MAX),
+        SENSORS, SENSORS, SENSORS, 100, _clamp(b.voltage_v * 1000, 0, 65534),
+        _clamp(b.current_a * 100, -1, 32767), _clamp(round(b.remaining * 100), 0, 100),
+        _clamp(drop_rate_cpct, 0, 10000), _clamp(errors_comm, 0, UINT16_MAX),
         0, 0, 0, 0)
 
 
@@ -73,8 +81,9 @@ def battery_status(v: SimVehicle) -> mavlink.MAVLink_message:
     cells = [cell_mv] * b.spec.cells + [UINT16_MAX] * (10 - b.spec.cells)
     return M.MAVLink_battery_status_message(
         0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, cells,
-        int(b.current_a * 100), int(b.used_mah), -1, int(round(b.remaining * 100)),
-        int(b.time_remaining_s()), M.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0], 0, 0)
+        _clamp(b.current_a * 100, -1, 32767), _clamp(b.used_mah, 0, 2**31 - 1), -1,
+        _clamp(round(b.remaining * 100), 0, 100), _clamp(b.time_remaining_s(), 0, 2**31 - 1),
+        M.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0], 0, 0)
 
 
 def attitude(v: SimVehicle, t_s: float) -> mavlink.MAVLink_message:
@@ -97,7 +106,8 @@ def global_position(v: SimVehicle, t_s: float) -> mavlink.MAVLink_message:
     hdg = int(round(math.degrees(s.yaw_rad) % 360.0 * 100)) % 36000
     return M.MAVLink_global_position_int_message(
         boot_ms(t_s), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
-        int(round(-z * 1000)), int(vx * 100), int(vy * 100), int(vz * 100), hdg)
+        int(round(-z * 1000)), _clamp(vx * 100, -32768, 32767), _clamp(vy * 100, -32768, 32767),
+        _clamp(vz * 100, -32768, 32767), hdg)
 
 
 def extended_sys_state(v: SimVehicle) -> mavlink.MAVLink_message:

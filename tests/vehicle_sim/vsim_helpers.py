@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import os
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -17,28 +18,44 @@ class Client:
     def __init__(self, port: int, *, sysid: int = 255, compid: int = 190) -> None:
         self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
                                             source_component=compid)
+        self.box: dict[str, collections.deque] = {}
         self.hello()
 
     def hello(self) -> None:
         self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def recv(self, mtype, timeout: float = 3.0, cond=None):
-        """The next message of this type (and condition), or fail after ``timeout`` wall s."""
+    def recv(self, mtype, timeout: float = 3.0, cond=None, *, fresh: bool = False):
+        """The first message of this type (and condition), buffered or new, within
+        ``timeout`` wall seconds. Messages of other types stay buffered. ``fresh``: skip
+        the ones already received (state reports from before the caller's last action)."""
         import select
 
-        deadline_polls = int(timeout / 0.05)
-        for _ in range(deadline_polls):
-            msg = self.m.recv_match(type=mtype, blocking=False)
-            while msg is not None:
+        from vehicle_sim.clock import wall_seconds
+
+        if fresh:
+            self._pump()
+            self.box.pop(mtype, None)
+        end = wall_seconds() + timeout
+        while True:
+            box = self.box.setdefault(mtype, collections.deque(maxlen=2000))
+            while box:
+                msg = box.popleft()
                 if cond is None or cond(msg):
                     return msg
-                msg = self.m.recv_match(type=mtype, blocking=False)
-            select.select([self.m.port], [], [], 0.05)
-        raise AssertionError(f"no {mtype} within {timeout} s")
+            left = end - wall_seconds()
+            if left <= 0:
+                raise AssertionError(f"no {mtype} within {timeout} s")
+            select.select([self.m.port], [], [], min(left, 0.05))
+            self._pump()
+
+    def _pump(self) -> None:
+        while (msg := self.m.recv_msg()) is not None:
+            if msg.get_type() != "BAD_DATA":
+                self.box.setdefault(msg.get_type(), collections.deque(maxlen=2000)).append(msg)
 
     def drain(self) -> None:
-        while self.m.recv_match(blocking=False) is not None:
-            pass
+        self._pump()
+        self.box.clear()
 
     def command(self, cmd: int, *params: float, target: int = 1, comp: int = 1,
                 confirmation: int = 0, timeout: float = 3.0):
@@ -46,9 +63,56 @@ class Client:
         self.m.mav.command_long_send(target, comp, cmd, confirmation, *p)
         return self.recv("COMMAND_ACK", timeout, cond=lambda a: a.command == cmd)
 
-    def heartbeat_of(self, sysid: int = 1, timeout: float = 3.0):
-        return self.recv("HEARTBEAT", timeout,
+    def heartbeat_of(self, sysid: int = 1, timeout: float = 3.0, *, fresh: bool = True):
+        return self.recv("HEARTBEAT", timeout, fresh=fresh,
                          cond=lambda h: h.get_srcSystem() == sysid and h.get_srcComponent() == 1)
 
     def close(self) -> None:
         self.m.close()
+
+
+PX4_LOITER = 4 << 16 | 3 << 24
+PX4_RTL = 4 << 16 | 5 << 24
+PX4_LAND = 4 << 16 | 6 << 24
+PX4_OFFBOARD = 6 << 16
+POS_ONLY = 0b110111111000  # position, no velocity/acceleration/yaw rate
+
+
+def wait_for(c: Client, predicate, what: str, timeout: float = 5.0, mtype="HEARTBEAT"):
+    """The first message of ``mtype`` from system 1 for which ``predicate`` holds."""
+    return c.recv(mtype, timeout, cond=lambda m: m.get_srcComponent() == 1 and predicate(m),
+                  fresh=True)
+
+
+def send_position(c: Client, x: float, y: float, z: float, mask: int = POS_ONLY,
+                  target: int = 1) -> None:
+    c.m.mav.set_position_target_local_ned_send(0, target, 1, M.MAV_FRAME_LOCAL_NED, mask,
+                                               x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)
+
+
+def stream_for(c: Client, wall_s: float, hz: float, send) -> None:
+    """Call ``send()`` at ``hz`` (wall) for ``wall_s`` seconds, reading as it goes."""
+    import select
+
+    from vehicle_sim.clock import wall_seconds
+
+    end = wall_seconds() + wall_s
+    nxt = wall_seconds()
+    while wall_seconds() < end:
+        send()
+        nxt += 1.0 / hz
+        while (left := nxt - wall_seconds()) > 0:
+            select.select([c.m.port], [], [], left)
+            c._pump()
+
+
+def latest_time_ms(c: Client) -> int:
+    return c.recv("LOCAL_POSITION_NED", fresh=True).time_boot_ms
+
+
+def arm_and_takeoff_px4(c: Client, alt_m: float = 2.5) -> None:
+    assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    ack = c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"),
+                    488.0 + alt_m)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    wait_for(c, lambda h: h.custom_mode == PX4_LOITER and h.base_mode & 128, "loiter", 8.0)
