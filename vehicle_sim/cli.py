@@ -1,32 +1,228 @@
 """The ``vehicle-sim`` command line.
 
-The MAVLink endpoint, dynamics and camera arrive with their own issue; until
-then this command says so plainly instead of pretending to fly.
+    vehicle-sim --sysid N --connect CONN [--profile px4|ardupilot] [--scene scene.npz]
+                [--home LAT,LON,ALT] [--speedup K] [--count N] [--shared-port] ...
+
+Errors are one line naming the flag and what was expected, with exit code 2.
+SIGINT and SIGTERM stop the simulator cleanly (exit code 0).
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import logging
+import signal
 import sys
 from collections.abc import Sequence
 
+from vehicle_sim.clock import ScaledClock
+from vehicle_sim.geo import DEFAULT_ORIGIN, GeoOrigin
+from vehicle_sim.profiles import PROFILES
+from vehicle_sim.runner import Running, SimConfig, run
+from vehicle_sim.scene import SceneError, SceneTruth, load_scene
+from vehicle_sim.transport import parse_conn
+from vehicle_sim.vehicle import VehicleConfig, default_start
+
+
+class CliError(Exception):
+    def __init__(self, flag: str, message: str) -> None:
+        super().__init__(f"{flag}: {message}")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="vehicle-sim",
+                description="a software multicopter speaking MAVLink 2 over UDP")
+    a = p.add_argument
+    a("--sysid", type=str, default="1", help="MAVLink system id 1..250 (first of --count)")
+    a("--connect", type=str, default="udpin:127.0.0.1:14540",
+      help="udpin:HOST:PORT or udpout:HOST:PORT; with --count the port grows by one per vehicle")
+    a("--profile", type=str, default="px4", help="px4 or ardupilot")
+    a("--scene", type=str, default=None, help="scene .npz: targets for the camera, fence, starts")
+    a("--home", type=str, default=None, help="LAT,LON,ALT of the scene origin (WGS84, m AMSL)")
+    a("--start", type=str, default=None, help="X,Y start in the scene frame, metres (one vehicle)")
+    a("--speedup", type=str, default="1", help="simulated seconds per wall second (> 0)")
+    a("--count", type=str, default="1", help="number of vehicles in this process")
+    a("--shared-port", action="store_true", help="all vehicles on the one --connect port")
+    a("--seed", type=str, default="0", help="seed for GPS noise and wind")
+    a("--gps-noise", type=str, default="0", help="GPS position error sd, metres (0: off)")
+    a("--wind", type=str, default=None, help="NORTH,EAST mean wind, m/s")
+    a("--gust", type=str, default="0", help="wind gust sd, m/s")
+    a("--fov", type=str, default="90", help="camera field of view, degrees (0, 180)")
+    a("--param", action="append", default=[], metavar="NAME=VALUE",
+      help="initial parameter value (repeatable)")
+    a("--verbose", "-v", action="store_true", help="log debug messages")
+    a("--version", action="store_true", help="print the version and exit")
+    return p
+
+
+def _int(flag: str, text: str, lo: int, hi: int) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise CliError(flag, f"expected an integer {lo}..{hi}, got {text!r}") from None
+    if not lo <= v <= hi:
+        raise CliError(flag, f"expected an integer {lo}..{hi}, got {v}")
+    return v
+
+
+def _float(flag: str, text: str, *, lo: float | None = None, hi: float | None = None,
+           strict_lo: bool = False, what: str = "a number") -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise CliError(flag, f"expected {what}, got {text!r}") from None
+    bad = v != v or v in (float("inf"), float("-inf"))
+    if lo is not None:
+        bad = bad or (v <= lo if strict_lo else v < lo)
+    if hi is not None:
+        bad = bad or v > hi
+    if bad:
+        raise CliError(flag, f"expected {what}, got {text!r}")
+    return v
+
+
+def _floats(flag: str, text: str, n: int, what: str) -> list[float]:
+    parts = text.split(",")
+    if len(parts) != n:
+        raise CliError(flag, f"expected {what}, got {text!r}")
+    return [_float(flag, t, what=what) for t in parts]
+
+
+def _home(text: str | None) -> GeoOrigin:
+    if text is None:
+        return DEFAULT_ORIGIN
+    lat, lon, alt = _floats("--home", text, 3, "LAT,LON,ALT in degrees and metres")
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
+        raise CliError("--home", f"expected latitude -90..90, longitude -180..180, "
+                                 f"altitude -500..10000 m, got {text!r}")
+    return GeoOrigin(lat_deg=lat, lon_deg=lon, alt_m=alt)
+
+
+def _params(items: list[str], profile: str) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise CliError("--param", f"expected NAME=VALUE, got {item!r}")
+        out[name] = _float("--param", value, what=f"a number for {name}")
+    return out
+
+
+def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
+    profile = args.profile
+    if profile not in PROFILES:
+        raise CliError("--profile", f"expected one of {', '.join(PROFILES)}, got {profile!r}")
+    count = _int("--count", args.count, 1, 250)
+    sysid = _int("--sysid", args.sysid, 1, 251 - count)
+    speedup = _float("--speedup", args.speedup, lo=0.0, hi=1000.0, strict_lo=True,
+                     what="a number > 0 and <= 1000")
+    try:
+        conn = parse_conn(args.connect)
+    except ValueError as e:
+        raise CliError("--connect", str(e)) from None
+    if conn.port and conn.port + count - 1 > 65535 and not args.shared_port:
+        raise CliError("--connect", f"ports {conn.port}..{conn.port + count - 1} exceed 65535")
+    scene = _scene(args.scene)
+    geo = _home(args.home)
+    starts = _starts(args.start, scene, count)
+    seed = _int("--seed", args.seed, 0, 2**31 - 1)
+    noise = _float("--gps-noise", args.gps_noise, lo=0.0, hi=100.0, what="metres >= 0")
+    wind = (0.0, 0.0) if args.wind is None else tuple(_floats("--wind", args.wind, 2,
+                                                               "NORTH,EAST in m/s"))
+    gust = _float("--gust", args.gust, lo=0.0, hi=50.0, what="m/s >= 0")
+    fov = _float("--fov", args.fov, lo=0.0, hi=179.0, strict_lo=True, what="degrees in (0, 179]")
+    params = _params(args.param, profile)
+    vehicles = []
+    for k in range(count):
+        vc = VehicleConfig(sysid=sysid + k, profile=profile, geo=geo, start_xy_m=starts[k],
+                           seed=seed, gps_noise_m=noise, wind_ne_mps=wind, gust_sd_mps=gust,
+                           fov_deg=fov, params=params)
+        vehicles.append(vc)
+    _check_params(vehicles[0], scene)
+    conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]
+    return SimConfig(vehicles=vehicles, conns=conns, scene=scene), speedup
+
+
+def _check_params(vc: VehicleConfig, scene: SceneTruth | None) -> None:
+    from vehicle_sim.vehicle import SimVehicle
+
+    try:
+        SimVehicle(vc, scene)
+    except ValueError as e:
+        raise CliError("--param", str(e)) from None
+
+
+def _scene(path: str | None) -> SceneTruth | None:
+    if path is None:
+        return None
+    try:
+        return load_scene(path)
+    except SceneError as e:
+        raise CliError("--scene", str(e)) from None
+
+
+def _starts(text: str | None, scene: SceneTruth | None, count: int) -> list[tuple[float, float]]:
+    if text is None:
+        return [default_start(scene, k) for k in range(count)]
+    if count != 1:
+        raise CliError("--start", "only with --count 1 (several vehicles use the scene's starts)")
+    x, y = _floats("--start", text, 2, "X,Y in metres")
+    if scene is not None and not (0 <= x < scene.width_m and 0 <= y < scene.height_m):
+        raise CliError("--start", f"expected a point on the {scene.width_m:g} x "
+                                  f"{scene.height_m:g} m scene, got {text!r}")
+    return [(x, y)]
+
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="vehicle-sim", description="software multicopter speaking MAVLink over UDP"
-    )
-    parser.add_argument("--version", action="store_true", help="print the version and exit")
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     if args.version:
         from vehicle_sim import __version__
 
         print(__version__)
         return 0
-    print("vehicle-sim: error: the MAVLink vehicle is not built yet (see the issue "
-          "'vehicle_sim: a software multicopter'); use `gcs simulate` for fast-time runs",
-          file=sys.stderr)
-    return 2
+    try:
+        cfg, speedup = config_from_args(args)
+    except CliError as e:
+        print(f"vehicle-sim: error: {e}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="vehicle-sim: %(levelname)s: %(message)s")
+    try:
+        asyncio.run(_serve(cfg, speedup))
+    except OSError as e:
+        print(f"vehicle-sim: error: --connect: cannot open {cfg.conns[0]}: {e.strerror or e}",
+              file=sys.stderr)
+        return 2
+    return 0
+
+
+async def _serve(cfg: SimConfig, speedup: float) -> None:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+
+    def ready(r: Running) -> None:
+        for v in r.vehicles:
+            link = next(link for link in r.links if v.sysid in link.endpoints)
+            host, port = link.bound
+            print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {link.spec.mode}:"
+                  f"{host}:{port}" + (f" -> {link.spec.host}:{link.spec.port}"
+                                      if link.spec.mode == "udpout" else ""), flush=True)
+
+    state = await run(cfg, ScaledClock(speedup), stop, ready)
+    malformed = sum(link.malformed for link in state.links)
+    datagrams = sum(link.datagrams for link in state.links)
+    print(f"vehicle-sim: stopped at t={state.t_s:.1f} s simulated; {datagrams} datagrams in, "
+          f"{malformed} malformed", flush=True)
 
 
 if __name__ == "__main__":
     sys.exit(main())
+

@@ -117,7 +117,8 @@ def test_px4_geofence_polygon_from_the_scene_triggers_return(start_sim, tmp_path
 
 
 def test_ardupilot_geofence_altitude_triggers_rtl(start_sim):
-    sim = start_sim(profile="ardupilot", speedup=SPEEDUP, params={"FENCE_ALT_MAX": 10.0, "RTL_ALT": 500})
+    sim = start_sim(profile="ardupilot", speedup=SPEEDUP,
+                    params={"FENCE_ALT_MAX": 10.0, "RTL_ALT": 500})
     c = start_sim.client(sim.ports()[0])
     c.heartbeat_of(1)
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4).result == M.MAV_RESULT_ACCEPTED

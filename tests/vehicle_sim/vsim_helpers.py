@@ -53,6 +53,19 @@ class Client:
             if msg.get_type() != "BAD_DATA":
                 self.box.setdefault(msg.get_type(), collections.deque(maxlen=2000)).append(msg)
 
+    def connect(self, sysid: int = 1, timeout: float = 15.0):
+        """Say hello until the vehicle answers (for a simulator still starting up)."""
+        from vehicle_sim.clock import wall_seconds
+
+        end = wall_seconds() + timeout
+        while wall_seconds() < end:
+            self.hello()
+            try:
+                return self.heartbeat_of(sysid, timeout=0.3)
+            except AssertionError:
+                continue
+        raise AssertionError(f"system {sysid} did not answer within {timeout} s")
+
     def drain(self) -> None:
         self._pump()
         self.box.clear()
@@ -116,3 +129,42 @@ def arm_and_takeoff_px4(c: Client, alt_m: float = 2.5) -> None:
                     488.0 + alt_m)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     wait_for(c, lambda h: h.custom_mode == PX4_LOITER and h.base_mode & 128, "loiter", 8.0)
+
+
+def free_udp_ports(n: int) -> int:
+    """A port P with P..P+n-1 free on 127.0.0.1 (checked by binding them)."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = s.getsockname()[1]
+        if base + n > 65535:
+            continue
+        socks = []
+        try:
+            for k in range(n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no free UDP ports")
+
+
+def sim_process(*args: str):
+    """Start ``python -m vehicle_sim ARGS`` from this worktree; returns the Popen."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import vehicle_sim
+
+    root = str(Path(vehicle_sim.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.Popen([sys.executable, "-m", "vehicle_sim", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
