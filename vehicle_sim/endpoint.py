@@ -151,6 +151,7 @@ class VehicleEndpoint:
             return self._request_message(p[0], t_s)
         if command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return ACCEPTED, [telemetry.autopilot_version(self.vehicle)]
+        log.debug("system %d: unsupported command %d", self.sysid, command)
         return UNSUPPORTED, []
 
     def _known_id(self, value: float) -> int | None:
