@@ -11,6 +11,7 @@ import math
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from vehicle_sim.profiles.base import Action
 from vehicle_sim.vehicle import SimVehicle
 
 M = mavlink
@@ -68,8 +69,12 @@ def heartbeat(v: SimVehicle) -> mavlink.MAVLink_message:
 
 def sys_status(v: SimVehicle, errors_comm: int, drop_rate_cpct: int) -> mavlink.MAVLink_message:
     b = v.battery
+    present = health = SENSORS
+    if v.autopilot.config().fence_action is not Action.NONE:
+        present |= M.MAV_SYS_STATUS_GEOFENCE
+        health |= 0 if v.autopilot.fence_breach else M.MAV_SYS_STATUS_GEOFENCE
     return M.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, 100, _clamp(b.voltage_v * 1000, 0, 65534),
+        present, present, health, 100, _clamp(b.voltage_v * 1000, 0, 65534),
         _clamp(b.current_a * 100, -1, 32767), _clamp(round(b.remaining * 100), 0, 100),
         _clamp(drop_rate_cpct, 0, 10000), _clamp(errors_comm, 0, UINT16_MAX),
         0, 0, 0, 0)

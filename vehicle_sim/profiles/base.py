@@ -134,6 +134,8 @@ class Autopilot:
         self._tripped: set[str] = set()
         self._goal_is_takeoff = False
         self.guidance: Setpoint | None = None
+        #: which part of the geofence is breached now (None: inside, or not flying)
+        self.fence_breach: str | None = None
 
     # ----- hooks for the profiles -------------------------------------------------
     def param_defs(self) -> list[ParamDef]:
@@ -255,6 +257,8 @@ class Autopilot:
         self._landing_logic(t_s)
         if self.armed and not self.body.on_ground:
             self._failsafes(t_s)
+        else:
+            self.fence_breach = None
         self.guidance = self._guide(t_s) if self.armed else None
         return self.guidance
 
@@ -293,6 +297,7 @@ class Autopilot:
         fence = Geofence(polygon_ned_m=self.fence_polygon, alt_max_m=cfg.fence_alt_max_m,
                          radius_m=cfg.fence_radius_m)
         breach = fence.breach(st.pos_ned_m[0], st.pos_ned_m[1], st.alt_m)
+        self.fence_breach = breach
         if cfg.fence_action is not Action.NONE:
             self._trip(t_s, "fence", breach is not None, cfg.fence_action, f"geofence {breach}")
         low = self.battery.remaining <= cfg.battery_low_fraction
