@@ -15,7 +15,9 @@ vehicles can share one link.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import socket
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +28,7 @@ from vehicle_sim.endpoint import VehicleEndpoint
 
 log = logging.getLogger("vehicle_sim")
 MAX_PEERS = 8
+RCVBUF_BYTES = 1 << 20
 Addr = tuple[str, int]
 
 
@@ -96,6 +99,10 @@ class UdpLink(asyncio.DatagramProtocol):
         else:
             await loop.create_datagram_endpoint(lambda: self,
                                                 remote_addr=(self.spec.host, self.spec.port))
+        sock = self.transport.get_extra_info("socket") if self.transport else None
+        if sock is not None:  # room for bursts (the kernel caps it at net.core.rmem_max)
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         return self
 
     @property
