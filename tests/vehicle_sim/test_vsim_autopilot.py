@@ -1,0 +1,54 @@
+"""Profile logic without sockets: simulated time is passed in, no clock at all."""
+
+from vehicle_sim.profiles.base import Mode
+from vehicle_sim.vehicle import SimVehicle, VehicleConfig
+
+DT = 0.02
+
+
+def run(v: SimVehicle, t0: float, seconds: float) -> float:
+    t = t0
+    for _ in range(int(round(seconds / DT))):
+        t += DT
+        v.step(t, DT)
+    return t
+
+
+def test_ardupilot_low_battery_rtl():
+    v = SimVehicle(VehicleConfig(sysid=1, profile="ardupilot", params={"VSIM_BAT_DRAIN": 100.0}))
+    ap = v.autopilot
+    assert ap.set_mode(0.0, Mode.OFFBOARD) == 0 and ap.arm(0.0, True, False) == 0
+    assert ap.takeoff(0.0, 5.0, None) == 0
+    t = run(v, 0.0, 4.0)
+    assert ap.mode is Mode.OFFBOARD and v.state().alt_m > 3.0
+    t = run(v, t, 8.0)
+    assert ap.mode is Mode.RTL and v.battery.remaining_mah < 750
+
+
+def test_px4_gcs_link_loss_when_enabled():
+    v = SimVehicle(VehicleConfig(sysid=1, profile="px4", params={"NAV_DLL_ACT": 3,
+                                                                 "COM_DL_LOSS_T": 5.0}))
+    ap = v.autopilot
+    ap.on_gcs_heartbeat(0.0)
+    assert ap.arm(0.0, True, False) == 0 and ap.takeoff(0.0, float("nan"), None) == 0
+    t = run(v, 0.0, 4.0)
+    assert ap.mode is Mode.HOLD
+    ap.on_gcs_heartbeat(t)
+    t = run(v, t, 4.9)
+    assert ap.mode is Mode.HOLD
+    run(v, t, 0.3)
+    assert ap.mode is Mode.LAND
+
+
+def test_px4_lands_and_disarms_itself_and_refuses_disarm_in_the_air():
+    v = SimVehicle(VehicleConfig(sysid=1, profile="px4"))
+    ap = v.autopilot
+    ap.arm(0.0, True, False)
+    ap.takeoff(0.0, float("nan"), None)
+    t = run(v, 0.0, 4.0)
+    assert ap.arm(t, False, False) == 2  # DENIED: not landed
+    assert ap.land(t) == 0
+    t = run(v, t, 2.5 / 0.7 + 1.0)
+    assert v.state().on_ground and ap.armed
+    run(v, t, 2.1)  # COM_DISARM_LAND
+    assert not ap.armed
