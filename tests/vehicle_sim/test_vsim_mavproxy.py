@@ -1,9 +1,12 @@
 """MAVProxy (a real third-party ground station) sees the vehicle and reports its mode."""
 
+import os
 import queue
 import shutil
 import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -13,7 +16,10 @@ from vehicle_sim.transport import ConnSpec
 from vehicle_sim.vehicle import VehicleConfig
 
 pytestmark = pytest.mark.integration
-MAVPROXY = shutil.which("mavproxy.py")
+_BESIDE = Path(sys.executable).parent / "mavproxy.py"  # the venv's, found without PATH
+MAVPROXY = str(_BESIDE) if _BESIDE.exists() else shutil.which("mavproxy.py")
+# `python3 dev setup` installs it; in CI a missing MAVProxy is a failure, not a skip
+_SKIP = MAVPROXY is None and not os.environ.get("CI")
 
 
 class Lines:
@@ -41,7 +47,7 @@ class Lines:
         raise AssertionError(f"MAVProxy never printed {text!r}; it printed: {self.seen[-20:]}")
 
 
-@pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed (the test extra)")
+@pytest.mark.skipif(_SKIP, reason="MAVProxy is not installed (python3 dev setup installs it)")
 @pytest.mark.parametrize("profile, first_mode, command, next_mode", [
     ("px4", "LOITER", "long DO_SET_MODE 1 4 6", "LAND"),
     ("ardupilot", "STABILIZE", "mode GUIDED", "GUIDED"),
