@@ -1,5 +1,7 @@
 """Profile logic without sockets: simulated time is passed in, no clock at all."""
 
+import math
+
 from vehicle_sim.profiles.base import Mode
 from vehicle_sim.vehicle import SimVehicle, VehicleConfig
 
@@ -52,3 +54,23 @@ def test_px4_lands_and_disarms_itself_and_refuses_disarm_in_the_air():
     assert v.state().on_ground and ap.armed
     run(v, t, 2.1)  # COM_DISARM_LAND
     assert not ap.armed
+
+
+def test_gps_noise_is_seeded_and_has_the_configured_size():
+    """Same seed and sysid: the same error sequence; another seed: another one. The
+    error is a slow process of about the configured standard deviation."""
+    def errors(seed: int, n: int = 3000) -> list[tuple[float, float, float]]:
+        v = SimVehicle(VehicleConfig(sysid=1, seed=seed, gps_noise_m=2.0))
+        out = []
+        for k in range(n):
+            v.step(k * 0.1, 0.1)
+            m, p = v.measured_pos_ned_m(), v.state().pos_ned_m
+            out.append((m[0] - p[0], m[1] - p[1], m[2] - p[2]))
+        return out
+
+    a, b, c = errors(5), errors(5), errors(6)
+    assert a == b and a != c
+    north = [e[0] for e in a[500:]]
+    sd = math.sqrt(sum(x * x for x in north) / len(north))
+    assert 0.8 < sd < 3.2  # 2 m configured; ~25 correlation times in the sample
+    assert SimVehicle(VehicleConfig(sysid=1, seed=5)).measured_pos_ned_m() == (0.0, 0.0, 0.0)
