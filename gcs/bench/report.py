@@ -169,10 +169,14 @@ def success_figure(plan: SuitePlan, runs: Sequence[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     g = _group(runs, "single")
-    fig, axes = plt.subplots(1, len(plan.scenes), figsize=(5 * len(plan.scenes), 4),
-                             squeeze=False)
+    cols = min(3, len(plan.scenes))
+    nrows = -(-len(plan.scenes) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 4 * nrows), squeeze=False)
+    for ax in axes.flat[len(plan.scenes):]:
+        ax.set_visible(False)
     shares = np.linspace(0, 1, 101)
-    for ax, s in zip(axes[0], plan.scenes, strict=True):
+    colours = dict(zip(plan.single, plt.get_cmap("tab10").colors, strict=False))
+    for ax, s in zip(axes.flat, plan.scenes, strict=False):
         for p in plan.single:
             curves = []
             for m in g.get((s, p), []):
@@ -182,13 +186,19 @@ def success_figure(plan: SuitePlan, runs: Sequence[dict], path: Path) -> None:
                 curves.append(np.interp(shares, np.r_[0, reached], np.r_[0, pts],
                                         right=np.nan))
             if curves:
-                mean = np.nanmean(np.array(curves), axis=0) if len(curves) > 1 else curves[0]
-                ax.plot(mean, shares * 100, label=p, lw=2.5 if p == "lookahead" else 1.2)
+                stack = np.array(curves)
+                # mean over the seeds that got this far (nan where none did)
+                done = np.isfinite(stack).sum(axis=0)
+                mean = np.where(done > 0, np.nansum(stack, axis=0) / np.maximum(done, 1),
+                                np.nan)
+                ours = p == "lookahead"  # the default planner stands out in black
+                ax.plot(mean, shares * 100, label=p, lw=2.5 if ours else 1.2,
+                        color="black" if ours else colours.get(p))
         ax.set_title(_scene_label(s))
         ax.set_xlabel("path length (m)")
         ax.set_ylabel("targets found (%)")
         ax.grid(alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="lower right")
+    axes.flat[len(plan.scenes) - 1].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

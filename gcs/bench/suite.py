@@ -19,7 +19,11 @@ from pathlib import Path
 from gcs.clock import perf_timer
 from gcs.mission import Mission, load_mission, load_mission_scene
 
-PAPER_SCENES = ("missions/scene1.toml", "missions/scene2.toml", "missions/scene3.toml")
+PAPER_SCENES = (
+    "missions/scene1.toml", "missions/scene2.toml", "missions/scene3.toml",
+    # beyond the paper: a poorer prior, and one that is wrong about part of the truth
+    "missions/rough.toml", "missions/adversarial.toml",
+)
 SINGLE_METHODS = (
     "zigzag", "spiral", "global-max", "local-max", "heuristic-local-max",
     "voronoi-global-max", "voronoi-hlm", "yao", "manjanna", "lookahead-paper", "lookahead",
