@@ -88,3 +88,29 @@ class ManualClock:
 def perf_timer() -> float:
     """High-resolution seconds for measuring compute time (not for behaviour)."""
     return time.perf_counter()
+
+
+def unix_time_s() -> float:
+    """Seconds since the Unix epoch, read once to anchor log timestamps (never for pacing)."""
+    return time.time()
+
+
+async def with_deadline(clock: Clock, awaitable, deadline_s: float):
+    """Await ``awaitable`` until ``clock.now()`` reaches ``deadline_s``; then TimeoutError.
+
+    The deadline runs on the injected clock (scaled, manual or wall), never on the
+    event loop's own time, so timeouts follow simulated time.
+    """
+    task = asyncio.ensure_future(awaitable)
+    timer = asyncio.ensure_future(clock.sleep_until(deadline_s))
+    try:
+        done, _ = await asyncio.wait({task, timer}, return_when=asyncio.FIRST_COMPLETED)
+    except BaseException:
+        task.cancel()
+        raise
+    finally:
+        timer.cancel()
+    if task in done:
+        return task.result()
+    task.cancel()
+    raise TimeoutError(f"deadline {deadline_s:.3f} s passed")

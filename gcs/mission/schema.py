@@ -39,7 +39,7 @@ from __future__ import annotations
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -53,28 +53,42 @@ from gcs.mission._fields import (
     show,
     string_field,
 )
+from gcs.mission.flight import (
+    DEFAULT_ORIGIN,
+    RunSpec,
+    parse_origin,
+    parse_run,
+    parse_vehicle_flight,
+)
 from gcs.mission.generate import GeneratorParamError, check_generator_params, generate_scene
 from gcs.mission.scene import Scene, load_scene
 from gcs.planner.config import SearchSettings, check_field
 
-TABLES = ("mission", "scene", "search", "sim", "vehicles")
+TABLES = ("mission", "scene", "search", "sim", "run", "vehicles")
 #: [[vehicles]] is required too, and checked with the vehicles
 _REQUIRED_TABLES = {t: f"a [{t}] table" for t in ("mission", "scene", "search")}
-_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[[vehicles]]")
+_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[[vehicles]]")
 REQUIRED_SEARCH_KEYS = ("planner", "lookahead_steps", "vmax_mps", "amax_mps2", "sensor_side_m")
 MAX_VEHICLE_ID = 250
 MAX_DT_S = 1.0
 _MISSION_KEYS = {"name": "a non-empty string", "time_budget_s": "a positive number of seconds"}
+_MISSION_OPTIONAL = ("origin",)
 _VEHICLE_KEYS = {
     "id": f"an integer from 1 to {MAX_VEHICLE_ID}",
     "start": "[x_m, y_m], two finite numbers",
 }
+_VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params")
 
 
 @dataclass(frozen=True, kw_only=True)
 class VehicleSpec:
     id: int
     start_xy_m: tuple[float, float]
+    #: "px4", "ardupilot" or "mavsdk" (gcs.mission.flight)
+    autopilot: str = "px4"
+    #: the ground side's connection string; None: a free loopback port with --sim
+    connection: str | None = None
+    sim_params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,6 +117,9 @@ class Mission:
     search: SearchSettings
     sim: SimSpec
     vehicles: tuple[VehicleSpec, ...]
+    #: WGS84 (lat_deg, lon_deg, alt_m) of the scene origin
+    origin: tuple[float, float, float] = DEFAULT_ORIGIN
+    run: RunSpec = field(default_factory=RunSpec)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -134,7 +151,7 @@ def _table(path: Path, data: Mapping[str, Any], name: str) -> dict[str, Any]:
 
 
 def _parse_mission_table(path: Path, table: dict[str, Any]) -> tuple[str, float]:
-    check_keys(path, "mission", table, tuple(_MISSION_KEYS), _MISSION_KEYS)
+    check_keys(path, "mission", table, tuple(_MISSION_KEYS) + _MISSION_OPTIONAL, _MISSION_KEYS)
     name = string_field(path, "mission.name", table["name"], _MISSION_KEYS["name"])
     budget = number_field(
         path,
@@ -238,7 +255,7 @@ def _parse_vehicles(path: Path, data: Mapping[str, Any]) -> tuple[VehicleSpec, .
     out: list[VehicleSpec] = []
     for k, table in enumerate(value):
         prefix = f"vehicles[{k}]"
-        check_keys(path, prefix, table, tuple(_VEHICLE_KEYS), _VEHICLE_KEYS)
+        check_keys(path, prefix, table, tuple(_VEHICLE_KEYS) + _VEHICLE_OPTIONAL, _VEHICLE_KEYS)
         vid = integer_field(
             path,
             f"{prefix}.id",
@@ -254,7 +271,8 @@ def _parse_vehicles(path: Path, data: Mapping[str, Any]) -> tuple[VehicleSpec, .
             )
         seen[vid] = k
         start = point_field(path, f"{prefix}.start", table["start"])
-        out.append(VehicleSpec(id=vid, start_xy_m=start))
+        flight = parse_vehicle_flight(path, prefix, table)
+        out.append(VehicleSpec(id=vid, start_xy_m=start, **flight))
     return tuple(out)
 
 
@@ -271,7 +289,13 @@ def load_mission(path: str | PathLike[str]) -> Mission:
     search = _parse_search(p, _table(p, data, "search"))
     sim = _parse_sim(p, _table(p, data, "sim"))
     vehicles = _parse_vehicles(p, data)
+    mission_table = _table(p, data, "mission")
+    origin = (parse_origin(p, mission_table["origin"]) if "origin" in mission_table
+              else DEFAULT_ORIGIN)
+    run = parse_run(p, _table(p, data, "run"))
     return Mission(
+        origin=origin,
+        run=run,
         path=p,
         name=name,
         time_budget_s=budget,

@@ -179,7 +179,7 @@ BAD = [
     (
         [(SIM, SIM + "\n[extra]\nx = 1\n")],
         "extra",
-        "unknown table; expected one of [mission], [scene], [search], [sim], [[vehicles]]",
+        "unknown table; expected one of [mission], [scene], [search], [sim], [run], [[vehicles]]",
     ),
     (
         [("time_budget_s = 3600.0\n", "")],

@@ -1,0 +1,320 @@
+"""One vehicle's agent: the Searcher driven by the vehicle's real telemetry over MAVLink.
+
+Flow: preflight (heartbeat, valid position, home and local origin, battery), then the
+adapter's mode/arm/takeoff to the search altitude, then position hold under the
+setpoint stream (PX4: OFFBOARD after > 1 s of stream), then the search, then RTL or
+land, and landed and disarmed.
+
+The search loop runs at ``setpoint_hz`` on absolute deadlines. Each tick, as in
+``gcs.sim``: peer messages are heard, the vehicle looks at its actual (reported)
+position, camera detections are recorded once each, a plan is made when due, and the
+trajectory's position, velocity and acceleration are sent as
+SET_POSITION_TARGET_LOCAL_NED; then the vehicle's state is published to its peers.
+The search ends when every target is found (where the mission knows how many), the
+belief left is below ``belief_epsilon``, the vehicle has had nothing to search for
+``idle_end_s``, the time budget is spent, or the operator aborts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs.clock import Clock
+from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
+from gcs.link.adapters.base import Autopilot
+from gcs.link.camera import CameraDetection
+from gcs.peers.memory import PeerBus, TargetReport
+from gcs.planner.base import VehicleState
+from gcs.searcher import PeerState, Searcher
+
+log = logging.getLogger("gcs.agent")
+TargetKey = Callable[[CameraDetection, tuple[float, float, float]], int]
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgentConfig:
+    vehicle_id: int
+    search_alt_m: float
+    time_budget_s: float
+    n_targets: int | None = None
+    setpoint_hz: float = 15.0
+    belief_epsilon: float = 1e-4
+    idle_end_s: float = 5.0
+    end_action: str = "rtl"
+    takeoff_timeout_s: float = 60.0
+    land_timeout_s: float = 600.0
+    link_lost_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not self.setpoint_hz >= 10.0:
+            raise ValueError(f"setpoint_hz must be at least 10, got {self.setpoint_hz}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OwnDetection:
+    key: int
+    t_s: float
+    path_length_m: float
+    x_m: float
+    y_m: float
+    lat_deg: float
+    lon_deg: float
+    label: str
+
+
+@dataclass
+class AgentRecord:
+    """What the agent did, filled in as it flies (read by progress and the report)."""
+
+    vehicle_id: int
+    autopilot: str
+    phase: str = "connecting"
+    error: str | None = None
+    end_reason: str | None = None
+    samples: list[tuple[float, float, float]] = field(default_factory=list)
+    detections: list[OwnDetection] = field(default_factory=list)
+    team_found: set[int] = field(default_factory=set)
+    duplicates_dropped: int = 0
+    idle_since_s: float | None = None
+    path_m: float = 0.0
+    plan_modes: dict[str, int] = field(default_factory=dict)
+    wgs84_path: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+class Agent:
+    def __init__(self, *, config: AgentConfig, searcher: Searcher, adapter: Autopilot,
+                 geo: GeoOrigin, bus: PeerBus, clock: Clock, target_key: TargetKey) -> None:
+        self.cfg = config
+        self.searcher = searcher
+        self.ap = adapter
+        self.geo = geo
+        self.bus = bus
+        self.clock = clock
+        self.target_key = target_key
+        self.record = AgentRecord(vehicle_id=config.vehicle_id, autopilot=adapter.name)
+        self.frame: LocalFrame | None = None
+        self.ready = asyncio.Event()
+        self._t0: float | None = None
+        self._setpoint: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._streaming = False
+        self._seq = 0
+        self._last_local_t: float | None = None
+
+    # ----- the whole flight --------------------------------------------------------
+    async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
+        """Fly the mission; errors end up in ``record.error``, never raised."""
+        rec = self.record
+        hb = asyncio.ensure_future(self.ap.link.heartbeat_loop())
+        stream = None
+        try:
+            await self.ap.start()
+            rec.phase = "preflight"
+            s = await self.ap.preflight()
+            self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
+            rec.phase = "takeoff"
+            await self.ap.takeoff(self.cfg.search_alt_m)
+            self._hold_here()
+            stream = asyncio.ensure_future(self._stream())
+            await self.ap.start_offboard()
+            rec.phase = "ready"
+            self.ready.set()
+            await _first(start.wait(), abort.wait())
+            if not abort.is_set():
+                rec.phase = "search"
+                await self._search(abort)
+        except asyncio.CancelledError:
+            rec.error = rec.error or "cancelled"
+            raise
+        except Exception as e:  # noqa: BLE001 - reported, and the others fly on
+            rec.error = f"{rec.phase}: {e}" + _text_hint(self.ap.state.last_text)
+            log.warning("vehicle %d: %s", self.cfg.vehicle_id, rec.error)
+        finally:
+            self.ready.set()
+            try:
+                await self._come_home(stream)
+            finally:
+                hb.cancel()
+                with contextlib.suppress(Exception):
+                    await self.ap.close()
+        return rec
+
+    async def _come_home(self, stream: asyncio.Task | None) -> None:
+        rec = self.record
+        s = self.ap.state
+        if not s.armed and (s.on_ground or rec.phase in ("connecting", "preflight")):
+            if stream is not None:
+                stream.cancel()
+            rec.phase = "failed" if rec.error else "done"
+            return
+        rec.phase = "returning"
+        try:
+            await self.ap.go_home(self.cfg.end_action)
+            self._streaming = False
+            if stream is not None:
+                stream.cancel()
+            rec.phase = "landing"
+            await self.ap.wait_landed_disarmed(self.cfg.land_timeout_s)
+            rec.phase = "failed" if rec.error else "done"
+        except Exception as e:  # noqa: BLE001
+            rec.error = (rec.error + "; " if rec.error else "") + f"return: {e}"
+            rec.phase = "failed"
+        finally:
+            if stream is not None:
+                stream.cancel()
+
+    # ----- setpoints ---------------------------------------------------------------
+    def _hold_here(self) -> None:
+        s = self.ap.state
+        x, y, _ = s.pos_ned_m
+        self._setpoint = (np.array([x, y, -self.cfg.search_alt_m]), np.zeros(3), np.zeros(3))
+        self._streaming = True
+
+    async def _stream(self) -> None:
+        """Hold setpoints until the search takes over the stream (same absolute rate)."""
+        period = 1.0 / self.cfg.setpoint_hz
+        next_t = self.clock.now()
+        while self._streaming and self.record.phase != "search":
+            p, v, a = self._setpoint
+            self.ap.send_setpoint(p, v, a)
+            next_t += period
+            await self.clock.sleep_until(next_t)
+
+    def start_time(self, t0: float) -> None:
+        """The common mission start (clock time) chosen by the runner."""
+        self._t0 = t0
+
+    # ----- the search ----------------------------------------------------------------
+    async def _search(self, abort: asyncio.Event) -> None:
+        cfg, rec = self.cfg, self.record
+        t0 = self._t0 if self._t0 is not None else self.clock.now()
+        period = 1.0 / cfg.setpoint_hz
+        next_t = self.clock.now()
+        self._observe(max(0.0, self.clock.now() - t0))
+        while True:
+            t = self.clock.now() - t0
+            reason = self._tick(t, abort)
+            if reason is not None:
+                rec.end_reason = reason
+                return
+            next_t += period
+            if next_t < self.clock.now() - 5 * period:
+                next_t = self.clock.now()  # far behind (a stall): do not burst
+            await self.clock.sleep_until(next_t)
+
+    def _tick(self, t: float, abort: asyncio.Event) -> str | None:
+        cfg, rec, sr = self.cfg, self.record, self.searcher
+        self._hear(t)
+        self._observe(t)
+        self._detections(t)
+        reason = self._end_reason(t, abort)
+        if reason is not None:
+            return reason
+        state = self._vehicle_state(t)
+        if sr.due(t):
+            plan = sr.replan(t, state)
+            rec.plan_modes[plan.mode] = rec.plan_modes.get(plan.mode, 0) + 1
+        self._idle(t, state)
+        p, v, a = sr.setpoint(t)
+        f = self.frame
+        pn = f.scene_to_ned(float(p[0]), float(p[1]), f.origin_u_m + cfg.search_alt_m)
+        self.ap.send_setpoint(pn, enu_to_ned(v[0], v[1], 0.0), enu_to_ned(a[0], a[1], 0.0))
+        self._seq += 1
+        self.bus.publish(PeerState(id=cfg.vehicle_id, t_s=t, seq=self._seq, p_xy_m=state.p_xy_m,
+                                   v_xy_mps=state.v_xy_mps, goal_xy_m=sr.plan.goal_xy_m))
+        return None
+
+    def _end_reason(self, t: float, abort: asyncio.Event) -> str | None:
+        cfg, rec, s = self.cfg, self.record, self.ap.state
+        if abort.is_set():
+            return "aborted by the operator"
+        if cfg.n_targets and len(rec.team_found) >= cfg.n_targets:
+            return "all targets found"
+        if self.searcher.belief.remaining < cfg.belief_epsilon:
+            return "belief left below epsilon"
+        if t >= cfg.time_budget_s:
+            return "time budget spent"
+        if rec.idle_since_s is not None and t - rec.idle_since_s >= cfg.idle_end_s:
+            return "nothing left to search"
+        if s.heartbeat_t_s is not None and self.clock.now() - s.heartbeat_t_s > cfg.link_lost_s:
+            raise ConnectionError(f"no heartbeat for {cfg.link_lost_s:g} s")
+        return None
+
+    def _idle(self, t: float, state: VehicleState) -> None:
+        plan = self.searcher.plan
+        still = float(np.linalg.norm(state.v_xy_mps)) < 0.2
+        if plan is not None and plan.mode == "hold" and still:
+            if self.record.idle_since_s is None:
+                self.record.idle_since_s = t
+        else:
+            self.record.idle_since_s = None
+
+    def _position(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.ap.state
+        e, n, _ = self.frame.ned_to_scene(*s.pos_ned_m)
+        ve, vn = s.vel_ned_mps[1], s.vel_ned_mps[0]
+        return np.array([e, n]), np.array([ve, vn])
+
+    def _vehicle_state(self, t: float) -> VehicleState:
+        p, v = self._position()
+        a = np.zeros(2)
+        if self.searcher.plan is not None:
+            a = self.searcher.setpoint(t)[2]
+        return VehicleState(id=self.cfg.vehicle_id, t_s=t, p_xy_m=p, v_xy_mps=v, a_xy_mps2=a)
+
+    def _observe(self, t: float) -> None:
+        s = self.ap.state
+        if s.local_t_s == self._last_local_t:
+            return
+        self._last_local_t = s.local_t_s
+        p, _ = self._position()
+        self.searcher.observe(p)
+        rec = self.record
+        if rec.samples:
+            rec.path_m += float(np.hypot(p[0] - rec.samples[-1][1], p[1] - rec.samples[-1][2]))
+        rec.samples.append((t, float(p[0]), float(p[1])))
+        if s.lat_deg is not None and len(rec.samples) % 5 == 1:
+            rec.wgs84_path.append((s.lat_deg, s.lon_deg, s.alt_amsl_m))
+
+    def _hear(self, t: float) -> None:
+        rec = self.record
+        for msg in self.bus.drain(self.cfg.vehicle_id):
+            if isinstance(msg, TargetReport):
+                rec.team_found.add(msg.key)
+            else:
+                self.searcher.hear(msg)
+
+    def _detections(self, t: float) -> None:
+        q = self.ap.link.detections
+        rec = self.record
+        while not q.empty():
+            det = q.get_nowait()
+            x, y, z = self.frame.wgs84_to_scene(det.lat_deg, det.lon_deg, det.alt_amsl_m)
+            key = self.target_key(det, (x, y, z))
+            if key in rec.team_found:
+                rec.duplicates_dropped += 1
+                continue
+            rec.team_found.add(key)
+            rec.detections.append(OwnDetection(key=key, t_s=t, path_length_m=rec.path_m, x_m=x,
+                                               y_m=y, lat_deg=det.lat_deg, lon_deg=det.lon_deg,
+                                               label=det.label))
+            self.bus.publish(TargetReport(vehicle=self.cfg.vehicle_id, key=key, t_s=t, x_m=x,
+                                          y_m=y))
+
+
+async def _first(*aws) -> None:
+    tasks = [asyncio.ensure_future(a) for a in aws]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+
+
+def _text_hint(text: str) -> str:
+    return f" (vehicle says: {text})" if text else ""

@@ -1,0 +1,115 @@
+"""Telemetry as a typed vehicle state: each message updates one frozen snapshot.
+
+Units are in the field names; positions are the vehicle's MAVLink local NED frame or
+WGS84. ``*_t_s`` fields are ground-clock times of reception (None: never received).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from gcs.link.codec import M
+
+LANDED_ON_GROUND = M.MAV_LANDED_STATE_ON_GROUND
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleTelemetry:
+    sysid: int
+    heartbeat_t_s: float | None = None
+    autopilot: int | None = None  # MAV_AUTOPILOT
+    vehicle_type: int | None = None  # MAV_TYPE
+    base_mode: int = 0
+    custom_mode: int = 0
+    armed: bool = False
+    system_status: int = 0
+    #: LOCAL_POSITION_NED
+    local_t_s: float | None = None
+    pos_ned_m: tuple[float, float, float] | None = None
+    vel_ned_mps: tuple[float, float, float] | None = None
+    #: GLOBAL_POSITION_INT
+    global_t_s: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    alt_amsl_m: float | None = None
+    rel_alt_m: float | None = None
+    #: HOME_POSITION (WGS84) and GPS_GLOBAL_ORIGIN (the local frame's origin)
+    home_wgs84: tuple[float, float, float] | None = None
+    origin_wgs84: tuple[float, float, float] | None = None
+    #: SYS_STATUS / BATTERY_STATUS
+    battery_fraction: float | None = None
+    battery_v: float | None = None
+    #: EXTENDED_SYS_STATE
+    landed_state: int = M.MAV_LANDED_STATE_UNDEFINED
+    last_text: str = ""
+
+    @property
+    def position_valid(self) -> bool:
+        return self.pos_ned_m is not None and self.lat_deg is not None
+
+    @property
+    def on_ground(self) -> bool:
+        return self.landed_state == LANDED_ON_GROUND
+
+
+def _deg(v: int) -> float:
+    return v * 1e-7
+
+
+def update(s: VehicleTelemetry, msg: M.MAVLink_message, now_s: float) -> VehicleTelemetry:
+    """The state after ``msg`` (unchanged for messages telemetry does not track)."""
+    handler = _UPDATES.get(msg.get_type())
+    return s if handler is None else handler(s, msg, now_s)
+
+
+def _heartbeat(s, m, now_s):
+    if m.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_CAMERA, M.MAV_TYPE_GIMBAL):
+        return s
+    return replace(s, heartbeat_t_s=now_s, autopilot=m.autopilot, vehicle_type=m.type,
+                   base_mode=m.base_mode, custom_mode=m.custom_mode,
+                   armed=bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED),
+                   system_status=m.system_status)
+
+
+def _local(s, m, now_s):
+    return replace(s, local_t_s=now_s, pos_ned_m=(m.x, m.y, m.z), vel_ned_mps=(m.vx, m.vy, m.vz))
+
+
+def _global(s, m, now_s):
+    return replace(s, global_t_s=now_s, lat_deg=_deg(m.lat), lon_deg=_deg(m.lon),
+                   alt_amsl_m=m.alt * 1e-3, rel_alt_m=m.relative_alt * 1e-3)
+
+
+def _home(s, m, now_s):
+    return replace(s, home_wgs84=(_deg(m.latitude), _deg(m.longitude), m.altitude * 1e-3))
+
+
+def _origin(s, m, now_s):
+    return replace(s, origin_wgs84=(_deg(m.latitude), _deg(m.longitude), m.altitude * 1e-3))
+
+
+def _sys_status(s, m, now_s):
+    frac = None if m.battery_remaining < 0 else m.battery_remaining / 100.0
+    volt = None if m.voltage_battery == 65535 else m.voltage_battery * 1e-3
+    return replace(s, battery_fraction=frac, battery_v=volt)
+
+
+def _ext_state(s, m, now_s):
+    return replace(s, landed_state=m.landed_state)
+
+
+def _text(s, m, now_s):
+    text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
+    return replace(s, last_text=text.rstrip("\x00"))
+
+
+_UPDATES = {
+    "HEARTBEAT": _heartbeat,
+    "LOCAL_POSITION_NED": _local,
+    "GLOBAL_POSITION_INT": _global,
+    "HOME_POSITION": _home,
+    "GPS_GLOBAL_ORIGIN": _origin,
+    "SYS_STATUS": _sys_status,
+    "EXTENDED_SYS_STATE": _ext_state,
+    "STATUSTEXT": _text,
+}

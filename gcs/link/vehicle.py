@@ -1,0 +1,154 @@
+"""One vehicle's link: GCS heartbeat, typed telemetry, commands, camera, tlog.
+
+Several :class:`VehicleLink` may share one :class:`MavConnection` (one port): each
+registers for its own sysid. Waiting is event-driven: every telemetry update wakes
+the waiters of :meth:`wait_for`, whose deadlines run on the injected clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from gcs.clock import Clock, with_deadline
+from gcs.link.camera import CAMERA_COMPONENT, CameraDetection, CameraTracker
+from gcs.link.codec import M, Codec
+from gcs.link.commands import CommandSender
+from gcs.link.connection import MavConnection
+from gcs.link.telemetry import VehicleTelemetry, update
+from gcs.link.tlog import TlogWriter
+
+HEARTBEAT_PERIOD_S = 1.0
+#: type_mask: use position, velocity and acceleration; ignore yaw rate (yaw is flown)
+PVA_TYPE_MASK = M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+
+
+class LinkTimeout(Exception):
+    """The vehicle did not reach the awaited state in time."""
+
+    def __init__(self, sysid: int, what: str, timeout_s: float) -> None:
+        super().__init__(sysid, what, timeout_s)
+        self.sysid, self.what, self.timeout_s = sysid, what, timeout_s
+
+    def __str__(self) -> str:
+        return f"vehicle {self.sysid}: {self.what}: not within {self.timeout_s:g} s"
+
+
+@dataclass
+class VehicleLinkStats:
+    rx_messages: int = 0
+    tx_messages: int = 0
+    setpoints_sent: int = 0
+    heartbeats_sent: int = 0
+    recovery_requests: int = 0
+
+
+class VehicleLink:
+    def __init__(self, *, conn: MavConnection, sysid: int, clock: Clock,
+                 gcs_sysid: int = 255, tlog: TlogWriter | None = None) -> None:
+        self.conn = conn
+        self.sysid = sysid
+        self.clock = clock
+        self.codec = Codec(sysid=gcs_sysid)
+        self.tlog = tlog
+        self.state = VehicleTelemetry(sysid=sysid)
+        self.stats = VehicleLinkStats()
+        self.commands = CommandSender(target_system=sysid, own_system=gcs_sysid, clock=clock,
+                                      send=self.send)
+        self.camera = CameraTracker(sysid)
+        self.detections: asyncio.Queue[CameraDetection] = asyncio.Queue()
+        self.frame_hooks: list[Callable[[bytes], None]] = []
+        self._changed = asyncio.Event()
+        self._tasks: set[asyncio.Task] = set()
+        conn.register(sysid, self.handle)
+
+    # ----- outgoing ---------------------------------------------------------------
+    def send(self, msg: M.MAVLink_message) -> None:
+        frame = self.codec.encode(msg)
+        self.send_frame(frame)
+
+    def send_frame(self, frame: bytes) -> None:
+        """A raw frame to the vehicle (also used to relay another client's frames)."""
+        self.stats.tx_messages += 1
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        self.conn.send(frame)
+
+    async def heartbeat_loop(self) -> None:
+        next_t = self.clock.now()
+        while True:
+            self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                  M.MAV_STATE_ACTIVE, 3))
+            self.stats.heartbeats_sent += 1
+            next_t += HEARTBEAT_PERIOD_S
+            await self.clock.sleep_until(next_t)
+
+    async def command(self, command: int, params: Sequence[float] = (), **kw) -> None:
+        await self.commands.send(command, params, **kw)
+
+    def send_setpoint(self, p_ned: Sequence[float], v_ned: Sequence[float],
+                      a_ned: Sequence[float], yaw_rad: float = 0.0) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED with position, velocity and acceleration."""
+        t_ms = int(self.clock.now() * 1000) & 0xFFFFFFFF
+        self.send(M.MAVLink_set_position_target_local_ned_message(
+            t_ms, self.sysid, 1, M.MAV_FRAME_LOCAL_NED, PVA_TYPE_MASK,
+            *map(float, p_ned), *map(float, v_ned), *map(float, a_ned), float(yaw_rad), 0.0))
+        self.stats.setpoints_sent += 1
+
+    # ----- incoming ---------------------------------------------------------------
+    def handle(self, msg: M.MAVLink_message) -> None:
+        self.stats.rx_messages += 1
+        frame = bytes(msg.get_msgbuf())
+        if self.tlog is not None:
+            self.tlog.write(frame)
+        for hook in self.frame_hooks:
+            hook(frame)
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK":
+            self.commands.on_ack(msg)
+        elif msg.get_srcComponent() == CAMERA_COMPONENT:
+            self._on_camera(kind, msg)
+        else:
+            self.state = update(self.state, msg, self.clock.now())
+            self._changed.set()
+
+    def _on_camera(self, kind: str, msg: M.MAVLink_message) -> None:
+        if kind == "CAMERA_IMAGE_CAPTURED":
+            det = self.camera.on_captured(msg)
+            if det is not None:
+                self.detections.put_nowait(det)
+        elif kind == "CAMERA_CAPTURE_STATUS":
+            for index in self.camera.on_status(msg):
+                self._request_detection(index)
+
+    def _request_detection(self, index: int) -> None:
+        self.camera.requested(index)
+        self.stats.recovery_requests += 1
+        task = asyncio.ensure_future(self._request(index))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _request(self, index: int) -> None:
+        with contextlib.suppress(Exception):  # retried at the next status report anyway
+            await self.commands.send(M.MAV_CMD_REQUEST_MESSAGE,
+                                     (M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, index),
+                                     component=CAMERA_COMPONENT, timeout_s=0.5, attempts=2)
+
+    async def wait_for(self, what: str, pred: Callable[[VehicleTelemetry], bool],
+                       timeout_s: float) -> VehicleTelemetry:
+        """Wait until ``pred(state)`` holds; LinkTimeout after ``timeout_s`` (clock time)."""
+        deadline = self.clock.now() + timeout_s
+        while not pred(self.state):
+            self._changed.clear()
+            try:
+                await with_deadline(self.clock, self._changed.wait(), deadline)
+            except TimeoutError:
+                raise LinkTimeout(self.sysid, what, timeout_s) from None
+        return self.state
+
+    def close(self) -> None:
+        for task in list(self._tasks):
+            task.cancel()
+        self.conn.unregister(self.sysid)

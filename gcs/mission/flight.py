@@ -1,0 +1,125 @@
+"""Mission keys for flying with real MAVLink (``gcs run`` and ``gcs agent``).
+
+```toml
+[mission]
+origin = [47.397742, 8.545594, 488.0]   # WGS84 lat_deg, lon_deg, alt_m AMSL of the scene
+                                        # origin (ENU 0, 0, 0); default: this point
+
+[run]                                   # optional
+setpoint_hz = 15.0                      # setpoint stream rate, >= 10 Hz
+camera_fov_deg = 90.0                   # search altitude h: sensor_side_m = 2 h tan(fov/2)
+altitude_margin_m = 0.1                 # flown above h, so the camera sees a little more
+belief_epsilon = 1e-4                   # end when less belief than this is left
+end_action = "rtl"                      # or "land"
+min_battery = 0.3                       # preflight: refuse below this charge fraction
+
+[[vehicles]]
+autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
+connection = "udpin:0.0.0.0:14541"      # the GCS side; default with --sim: a free port
+sim_params = { COM_OF_LOSS_T = 2.0 }    # vehicle-sim --param values (--sim only)
+```
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gcs.mission._fields import (
+    MissionFileError,
+    check_keys,
+    number_field,
+    show,
+    string_field,
+)
+
+AUTOPILOTS = ("px4", "ardupilot", "mavsdk")
+END_ACTIONS = ("rtl", "land")
+DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
+RUN_KEYS = ("setpoint_hz", "camera_fov_deg", "altitude_margin_m", "belief_epsilon",
+            "end_action", "min_battery")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunSpec:
+    setpoint_hz: float = 15.0
+    camera_fov_deg: float = 90.0
+    altitude_margin_m: float = 0.1
+    belief_epsilon: float = 1e-4
+    end_action: str = "rtl"
+    min_battery: float = 0.3
+
+    def search_alt_m(self, sensor_side_m: float) -> float:
+        """h from side = 2 h tan(fov / 2), plus the margin."""
+        half = math.radians(self.camera_fov_deg) / 2.0
+        return sensor_side_m / (2.0 * math.tan(half)) + self.altitude_margin_m
+
+
+def parse_origin(path: Path, value: Any) -> tuple[float, float, float]:
+    field = "mission.origin"
+    ok = (isinstance(value, list) and len(value) == 3
+          and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                  for v in value))
+    if ok:
+        lat, lon, alt = (float(v) for v in value)
+        ok = -90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000
+    if not ok:
+        raise MissionFileError(path, field, "expected [lat_deg, lon_deg, alt_m] with latitude "
+                               "-90..90, longitude -180..180 and altitude -500..10000 m, "
+                               f"got {show(value)}")
+    return lat, lon, alt
+
+
+def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
+    check_keys(path, "run", table, RUN_KEYS, {})
+    kw: dict[str, Any] = {}
+    checks = {
+        "setpoint_hz": ("a number of Hz from 10 to 50", lambda v: 10 <= v <= 50),
+        "camera_fov_deg": ("a number of degrees in (0, 179]", lambda v: 0 < v <= 179),
+        "altitude_margin_m": ("a number of metres from 0 to 10", lambda v: 0 <= v <= 10),
+        "belief_epsilon": ("a number in [0, 1)", lambda v: 0 <= v < 1),
+        "min_battery": ("a charge fraction in [0, 1]", lambda v: 0 <= v <= 1),
+    }
+    for key, (expected, ok) in checks.items():
+        if key in table:
+            kw[key] = number_field(path, f"run.{key}", table[key], expected, ok)
+    if "end_action" in table:
+        v = table["end_action"]
+        if v not in END_ACTIONS:
+            raise MissionFileError(path, "run.end_action",
+                                   f"expected one of {', '.join(END_ACTIONS)}, got {show(v)}")
+        kw["end_action"] = v
+    return RunSpec(**kw)
+
+
+def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict[str, Any]:
+    """``autopilot``, ``connection`` and ``sim_params`` of one [[vehicles]] table."""
+    out: dict[str, Any] = {"autopilot": "px4", "connection": None, "sim_params": {}}
+    if "autopilot" in table:
+        v = table["autopilot"]
+        if v not in AUTOPILOTS:
+            raise MissionFileError(path, f"{prefix}.autopilot",
+                                   f"expected one of {', '.join(AUTOPILOTS)}, got {show(v)}")
+        out["autopilot"] = v
+    if "connection" in table:
+        text = string_field(path, f"{prefix}.connection", table["connection"],
+                            "a connection string such as udpin:0.0.0.0:14541")
+        from gcs.link.transport import ConnectionStringError, parse_udp
+
+        try:
+            parse_udp(text)
+        except ConnectionStringError as e:
+            raise MissionFileError(path, f"{prefix}.connection", str(e)) from None
+        out["connection"] = text
+    if "sim_params" in table:
+        params = table["sim_params"]
+        good = isinstance(params, dict) and all(
+            isinstance(k, str) and k and isinstance(v, int | float) and not isinstance(v, bool)
+            and math.isfinite(v) for k, v in params.items())
+        if not good:
+            raise MissionFileError(path, f"{prefix}.sim_params",
+                                   f"expected a table of NAME = number, got {show(params)}")
+        out["sim_params"] = {k: float(v) for k, v in params.items()}
+    return out
