@@ -105,6 +105,10 @@ class Agent:
         self._streaming = False
         self._seq = 0
         self._last_local_t: float | None = None
+        self._held: list = []
+        self._plan_task: asyncio.Future | None = None
+        self._deferred_looks: list[np.ndarray] = []
+        self._out_of_control_t: float | None = None
 
     # ----- the whole flight --------------------------------------------------------
     async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
@@ -208,18 +212,27 @@ class Agent:
             await self.clock.sleep_until(next_t)
 
     def _tick(self, t: float, abort: asyncio.Event) -> str | None:
-        cfg, rec, sr = self.cfg, self.record, self.searcher
-        self._hear(t)
-        self._observe(t)
+        cfg, sr = self.cfg, self.searcher
+        self._collect_plan()
+        replanning = self._plan_task is not None
+        if not replanning:
+            self._hear(t)
+        self._observe(t, defer=replanning)
         self._detections(t)
         reason = self._end_reason(t, abort)
         if reason is not None:
             return reason
         state = self._vehicle_state(t)
-        if sr.due(t):
-            plan = sr.replan(t, state)
-            rec.plan_modes[plan.mode] = rec.plan_modes.get(plan.mode, 0) + 1
+        if not replanning and sr.due(t):
+            # the planner runs on a worker thread so the setpoint stream never stalls;
+            # meanwhile the old trajectory is flown and looks are queued (gcs.sim applies
+            # them in the same order: look, plan, fly)
+            self._plan_task = asyncio.ensure_future(asyncio.to_thread(sr.replan, t, state))
         self._idle(t, state)
+        if sr.plan is None:
+            p, v, a = self._setpoint
+            self.ap.send_setpoint(p, v, a)
+            return None
         p, v, a = sr.setpoint(t)
         f = self.frame
         pn = f.scene_to_ned(float(p[0]), float(p[1]), f.origin_u_m + cfg.search_alt_m)
@@ -228,6 +241,18 @@ class Agent:
         self.bus.publish(PeerState(id=cfg.vehicle_id, t_s=t, seq=self._seq, p_xy_m=state.p_xy_m,
                                    v_xy_mps=state.v_xy_mps, goal_xy_m=sr.plan.goal_xy_m))
         return None
+
+    def _collect_plan(self) -> None:
+        task = self._plan_task
+        if task is None or not task.done():
+            return
+        self._plan_task = None
+        plan = task.result()  # a planner error ends this vehicle's search (reported)
+        modes = self.record.plan_modes
+        modes[plan.mode] = modes.get(plan.mode, 0) + 1
+        for p in self._deferred_looks:
+            self.searcher.observe(p)
+        self._deferred_looks.clear()
 
     def _end_reason(self, t: float, abort: asyncio.Event) -> str | None:
         cfg, rec, s = self.cfg, self.record, self.ap.state
@@ -243,6 +268,13 @@ class Agent:
             return "nothing left to search"
         if s.heartbeat_t_s is not None and self.clock.now() - s.heartbeat_t_s > cfg.link_lost_s:
             raise ConnectionError(f"no heartbeat for {cfg.link_lost_s:g} s")
+        if self.ap.in_control(s):
+            self._out_of_control_t = None
+        elif self._out_of_control_t is None:
+            self._out_of_control_t = self.clock.now()
+        elif self.clock.now() - self._out_of_control_t > 1.0:
+            raise RuntimeError(f"the vehicle left the search mode ({self.ap.mode_name(s)}, "
+                               f"{'armed' if s.armed else 'disarmed'})")
         return None
 
     def _idle(self, t: float, state: VehicleState) -> None:
@@ -267,13 +299,16 @@ class Agent:
             a = self.searcher.setpoint(t)[2]
         return VehicleState(id=self.cfg.vehicle_id, t_s=t, p_xy_m=p, v_xy_mps=v, a_xy_mps2=a)
 
-    def _observe(self, t: float) -> None:
+    def _observe(self, t: float, defer: bool = False) -> None:
         s = self.ap.state
         if s.local_t_s == self._last_local_t:
             return
         self._last_local_t = s.local_t_s
         p, _ = self._position()
-        self.searcher.observe(p)
+        if defer:
+            self._deferred_looks.append(p)
+        else:
+            self.searcher.observe(p)
         rec = self.record
         if rec.samples:
             rec.path_m += float(np.hypot(p[0] - rec.samples[-1][1], p[1] - rec.samples[-1][2]))
@@ -282,8 +317,14 @@ class Agent:
             rec.wgs84_path.append((s.lat_deg, s.lon_deg, s.alt_amsl_m))
 
     def _hear(self, t: float) -> None:
+        """Peer messages stamped before this tick (as in gcs.sim, where what is published
+        on one tick arrives on the next: the order agents tick in does not matter)."""
         rec = self.record
-        for msg in self.bus.drain(self.cfg.vehicle_id):
+        msgs = self._held + self.bus.drain(self.cfg.vehicle_id)
+        self._held = [m for m in msgs if m.t_s >= t - 1e-9]
+        for msg in msgs:
+            if msg.t_s >= t - 1e-9:
+                continue
             if isinstance(msg, TargetReport):
                 rec.team_found.add(msg.key)
             else:

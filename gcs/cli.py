@@ -24,6 +24,7 @@ from gcs.mission import (
 )
 from gcs.planner.registry import planner_names
 from gcs.progress import ProgressBar
+from gcs.run_cli import RunUsageError
 from gcs.sim import fleet_for, simulate
 
 EXIT_USAGE = 2
@@ -38,7 +39,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (MissionFileError, SceneFileError, GeneratorParamError, UsageError) as exc:
+    except (MissionFileError, SceneFileError, GeneratorParamError, UsageError,
+            RunUsageError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
@@ -70,8 +72,34 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--report-only", action="store_true",
                    help="rebuild results.md and the figures from OUT/runs without flying")
     b.set_defaults(func=cmd_bench)
+    r = sub.add_parser("run", help="fly a mission over MAVLink (one agent per vehicle)")
+    r.add_argument("mission", type=Path, help="mission file (TOML)")
+    r.add_argument("--sim", action="store_true", help="start one vehicle-sim per vehicle")
+    r.add_argument("--speedup", type=float, default=1.0,
+                   help="with --sim: simulated seconds per wall second (default 1)")
+    r.add_argument("--out", type=Path, help="report folder (default out/<mission name>)")
+    r.set_defaults(func=cmd_run)
+    g = sub.add_parser("agent", help="fly one vehicle of a mission (no peers)")
+    g.add_argument("--mission", type=Path, required=True, help="mission file (TOML)")
+    g.add_argument("--vehicle", type=int, required=True, help="the vehicle's id")
+    g.add_argument("--sim", action="store_true", help="start a vehicle-sim for it")
+    g.add_argument("--speedup", type=float, default=1.0, help="with --sim: speedup")
+    g.add_argument("--out", type=Path, help="report folder (default out/<mission>-<id>)")
+    g.set_defaults(func=cmd_agent)
     scene_cli.add_parser(sub)
     return p
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from gcs.run_cli import run_command
+
+    return run_command(args)
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from gcs.run_cli import agent_command
+
+    return agent_command(args)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from gcs.clock import Clock, with_deadline
 from gcs.link.camera import CAMERA_COMPONENT, CameraDetection, CameraTracker
-from gcs.link.codec import M, Codec
+from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
 from gcs.link.telemetry import VehicleTelemetry, update

@@ -26,6 +26,9 @@ class ArduPilotAdapter(Autopilot):
     async def start_offboard(self) -> None:
         """Already in GUIDED: setpoints are flown as they arrive."""
 
+    def in_control(self, s: VehicleTelemetry) -> bool:
+        return s.armed and s.custom_mode == GUIDED
+
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         mode = (s or self.state).custom_mode
         return COPTER_MODES.get(mode, str(mode))

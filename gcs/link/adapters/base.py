@@ -92,6 +92,10 @@ class Autopilot:
             f"climb to {alt_m:.1f} m",
             lambda s: s.pos_ned_m is not None and -s.pos_ned_m[2] >= alt_m - tol_m, timeout_s)
 
+    def in_control(self, s: VehicleTelemetry) -> bool:
+        """Is the vehicle armed and flying our setpoints (OFFBOARD, GUIDED)?"""
+        raise NotImplementedError
+
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         return str((s or self.state).custom_mode)
 

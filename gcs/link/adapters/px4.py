@@ -51,5 +51,8 @@ class Px4Adapter(Autopilot):
         await link.wait_for("OFFBOARD mode",
                             lambda s: (s.custom_mode >> 16) & 0xFF == MAIN_OFFBOARD, 5.0)
 
+    def in_control(self, s: VehicleTelemetry) -> bool:
+        return s.armed and (s.custom_mode >> 16) & 0xFF == MAIN_OFFBOARD
+
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         return px4_mode_name((s or self.state).custom_mode)

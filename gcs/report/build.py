@@ -1,0 +1,125 @@
+"""report.json: the metrics schema (``gcs.metrics``) plus per-vehicle flight and link data.
+
+Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, aborted, the
+mission origin) and ``"vehicle_runs"``: per vehicle its autopilot, final phase, error,
+end reason, detections and ``"link"`` statistics (messages in and out, setpoints sent
+and their mean rate during the search in mission time, command sends and retries,
+camera duplicates and recovered detections, malformed datagrams on its connection).
+"""
+
+from __future__ import annotations
+
+import json
+
+from gcs.metrics import build_metrics, prior_rank_ideal
+from gcs.planner.belief import FoundTargets
+
+
+def mission_found(agents) -> FoundTargets:
+    """The team's found list: every vehicle's detections in time order, each target once."""
+    found = FoundTargets()
+    rows = sorted((d.t_s, a.cfg.vehicle_id, d) for a in agents for d in a.record.detections)
+    for t, vid, d in rows:
+        found.record(d.key, vid, t, d.path_length_m)
+    return found
+
+
+def _end_time(agents, found: FoundTargets, n_targets: int, budget: float) -> float:
+    if n_targets and len(found) == n_targets:
+        return max(d.t_s for d in found.detections)
+    ends = [a.record.samples[-1][0] for a in agents if a.record.samples]
+    return min(budget, max(ends)) if ends else 0.0
+
+
+def link_stats(agent, link, conn) -> dict:
+    rec, st, cmd = agent.record, link.stats, link.commands
+    search = [s[0] for s in rec.samples]
+    duration = (search[-1] - search[0]) if len(search) > 1 else 0.0
+    return {
+        "rx_messages": st.rx_messages, "tx_messages": st.tx_messages,
+        "setpoints_sent": st.setpoints_sent,
+        "search_duration_s": duration,
+        "commands_sent": cmd.sent, "command_retries": cmd.retries,
+        "acks_unmatched": cmd.acks_unmatched,
+        "camera_detections": len(link.camera.seen), "camera_duplicates": link.camera.duplicates,
+        "camera_recovered": link.camera.recovered,
+        "recovery_requests": st.recovery_requests,
+        "connection": conn.text, "connection_malformed": conn.counters.malformed,
+        "connection_datagrams": conn.counters.datagrams,
+        "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
+    }
+
+
+def build_report(result) -> dict:
+    m, scene, agents = result.mission, result.scene, result.agents
+    n_targets = len(scene.targets_xy_m)
+    found = mission_found(agents)
+    end_t = _end_time(agents, found, n_targets, m.time_budget_s)
+    steps = [s for a in agents for s in a.searcher.step_s]
+    grid = scene.grid
+    prior = scene.prior / scene.prior.sum()
+    metrics = build_metrics(
+        mission=m.name, planner=m.search.planner, seed=m.sim.seed, n_targets=n_targets,
+        found=found, end_t_s=end_t, time_budget_s=m.time_budget_s,
+        vehicles=[(a.cfg.vehicle_id, a.record.samples or [(0.0, *a_start(m, a))],
+                   a.record.idle_since_s) for a in agents],
+        step_s=steps,
+        ideal=prior_rank_ideal(grid, prior, scene.targets_xy_m, m.search.sensor_side_m))
+    conns = {id(c): c for c in result.connections.values()}
+    runs = []
+    for a in agents:
+        link = result.links[a.cfg.vehicle_id]
+        conn = conns.get(id(link.conn), link.conn)
+        rec = a.record
+        runs.append({
+            "id": rec.vehicle_id, "autopilot": rec.autopilot, "phase": rec.phase,
+            "error": rec.error, "end_reason": rec.end_reason,
+            "armed_at_end": link.state.armed, "landed_at_end": link.state.on_ground,
+            "detections": [{"target": d.key, "t_s": d.t_s, "x_m": d.x_m, "y_m": d.y_m,
+                            "lat_deg": d.lat_deg, "lon_deg": d.lon_deg, "label": d.label}
+                           for d in rec.detections],
+            "duplicates_dropped": rec.duplicates_dropped,
+            "plan_modes": rec.plan_modes,
+            "link": link_stats(a, link, conn),
+        })
+    metrics["run"] = {"speedup": result.speedup, "wall_s": result.wall_s,
+                      "aborted": result.aborted, "origin": list(m.origin),
+                      "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
+                      "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()}}
+    metrics["vehicle_runs"] = runs
+    return metrics
+
+
+def a_start(m, agent) -> tuple[float, float]:
+    for v in m.vehicles:
+        if v.id == agent.cfg.vehicle_id:
+            return v.start_xy_m
+    return (0.0, 0.0)
+
+
+def write_report(result) -> str:
+    """Write every report file into ``result.out_dir``; return a short summary."""
+    from gcs.report.geojson import write_geojson
+    from gcs.report.markdown import render_markdown
+    from gcs.report.plot import plot_map
+
+    out = result.out_dir
+    report = build_report(result)
+    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_geojson(result, report, out)
+    md = render_markdown(result, report)
+    (out / "report.md").write_text(md)
+    plot_map(result, report, out / "map.png")
+    return summary_text(report)
+
+
+def summary_text(r: dict) -> str:
+    lines = [f"mission {r['mission']}: found {r['targets_found']}/{r['targets_total']} targets, "
+             f"working time {r['working_time_s']:.1f} s, total path "
+             f"{r['total_path_length_m']:.1f} m"]
+    for v in r["vehicle_runs"]:
+        state = "landed, disarmed" if v["landed_at_end"] and not v["armed_at_end"] else (
+            "ARMED" if v["armed_at_end"] else "not landed")
+        why = v["error"] or v["end_reason"] or ""
+        lines.append(f"  vehicle {v['id']} ({v['autopilot']}): {v['phase']}, {state}; {why}")
+    return "\n".join(lines)

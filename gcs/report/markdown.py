@@ -1,0 +1,39 @@
+"""report.md: what the operator reads first."""
+
+from __future__ import annotations
+
+
+def render_markdown(result, r: dict) -> str:
+    m = result.mission
+    lines = [f"# Mission report: {r['mission']}", "",
+             f"- planner `{r['planner']}`, {len(r['vehicles'])} vehicle(s), time budget "
+             f"{m.time_budget_s:g} s, search altitude {r['run']['search_alt_m']:.2f} m",
+             f"- **found {r['targets_found']} of {r['targets_total']} targets**; working time "
+             f"{r['working_time_s']:.1f} s; total path {r['total_path_length_m']:.1f} m",
+             f"- origin (WGS84) {m.origin[0]:.6f}, {m.origin[1]:.6f}, {m.origin[2]:g} m; "
+             f"speedup {result.speedup:g}; wall time {result.wall_s:.1f} s"
+             + ("; **aborted by the operator**" if result.aborted else ""), "",
+             "![map](map.png)", "", "## Vehicles", "",
+             "| id | autopilot | end | path (m) | finish (s) | found | setpoints | retries "
+             "| outcome |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = {v["id"]: v for v in r["vehicles"]}
+    for v in r["vehicle_runs"]:
+        met = rows[v["id"]]
+        ln = v["link"]
+        land = "landed, disarmed" if v["landed_at_end"] and not v["armed_at_end"] else "**not " \
+            "landed/disarmed**"
+        lines.append(f"| {v['id']} | {v['autopilot']} | {land} | {met['path_length_m']:.1f} | "
+                     f"{met['finish_time_s']:.1f} | {len(v['detections'])} | "
+                     f"{ln['setpoints_sent']} | {ln['command_retries']} | "
+                     f"{v['error'] or v['end_reason'] or ''} |")
+    lines += ["", "## Detections", "", "| t (s) | vehicle | target | lat | lon |",
+              "|---|---|---|---|---|"]
+    for f in r["found"]:
+        det = next(d for v in r["vehicle_runs"] if v["id"] == f["vehicle"]
+                   for d in v["detections"] if d["target"] == f["target"])
+        lines.append(f"| {f['t_s']:.1f} | {f['vehicle']} | {f['target']} | "
+                     f"{det['lat_deg']:.7f} | {det['lon_deg']:.7f} |")
+    lines += ["", "Files: `report.json` (metrics and link statistics), `map.png`, "
+              "`detections.geojson`, `paths.geojson` (WGS84), `vehicleN.tlog` (every MAVLink "
+              "message sent and received).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,261 @@
+"""The mission runner: one agent per vehicle, supervised, with vehicle-sim processes
+under ``--sim``, live progress, and the report.
+
+With ``--sim`` every vehicle gets a ``vehicle-sim`` process (its profile from the
+vehicle's ``autopilot``; ``mavsdk`` vehicles simulate PX4). A vehicle without a
+``connection`` gets its own socket on a free loopback port, bound before its simulator
+starts, so no port can be taken in between. The mission's search starts for all
+vehicles at once, when every vehicle is holding at the search altitude (or failed):
+that instant is t = 0 of the mission time, as in ``gcs simulate``.
+
+SIGINT/SIGTERM set the abort flag: every airborne vehicle returns home and lands; a
+second signal stops waiting. The simulators are stopped in every case.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs.agent import Agent, AgentConfig
+from gcs.clock import Clock, ScaledClock, WallClock, perf_timer, unix_time_s
+from gcs.geo import GeoOrigin
+from gcs.link.adapters import make_adapter
+from gcs.link.camera import CameraDetection
+from gcs.link.connection import MavConnection
+from gcs.link.tlog import TlogWriter
+from gcs.link.transport import parse_udp
+from gcs.link.vehicle import VehicleLink
+from gcs.mission import Mission, Scene, save_scene
+from gcs.peers import MemoryPeerBus
+from gcs.planner.base import PlannerContext
+from gcs.planner.registry import make_planner
+from gcs.searcher import Searcher
+
+READY_TIMEOUT_S = 120.0
+SIM_STOP_TIMEOUT_S = 5.0
+
+
+@dataclass
+class RunResult:
+    mission: Mission
+    scene: Scene
+    agents: list[Agent]
+    links: dict[int, VehicleLink]
+    connections: dict[str, MavConnection]
+    out_dir: Path
+    aborted: bool = False
+    sim_logs: dict[int, Path] = field(default_factory=dict)
+    sim_exit_codes: dict[int, int | None] = field(default_factory=dict)
+    wall_s: float = 0.0
+    speedup: float = 1.0
+
+
+def target_key_for(scene: Scene):
+    """Which target a detection is: the camera's label if it names one
+    (``vsim:target=K``), else the nearest known target within a cell, else its cell."""
+    grid, truth = scene.grid, np.asarray(scene.targets_xy_m)
+
+    def key(det: CameraDetection, xyz: tuple[float, float, float]) -> int:
+        if det.label.startswith("vsim:target="):
+            with contextlib.suppress(ValueError):
+                return int(det.label.split("=", 1)[1])
+        x, y = xyz[0], xyz[1]
+        if len(truth):
+            d = np.hypot(truth[:, 0] - x, truth[:, 1] - y)
+            k = int(np.argmin(d))
+            if d[k] <= grid.cell_m * 1.5:
+                return k
+        i, j = grid.cell_of(x, y)
+        return -(1 + i * grid.cols + j)
+
+    return key
+
+
+def ground_connections(mission: Mission) -> dict[int, str]:
+    """Each vehicle's ground-side connection string (free loopback port if unset)."""
+    return {v.id: v.connection or "udpin:127.0.0.1:0" for v in mission.vehicles}
+
+
+def sim_connect_string(ground: str, bound_port: int) -> str:
+    """The vehicle-sim --connect that talks to a ground-side connection."""
+    spec = parse_udp(ground)
+    if spec is None:
+        raise ValueError(f"--sim needs UDP connections, got {ground!r}")
+    if spec.mode == "udpin":
+        host = "127.0.0.1" if spec.host in ("0.0.0.0", "") else spec.host
+        return f"udpout:{host}:{bound_port}"
+    return f"udpin:{spec.host}:{spec.port}"
+
+
+def make_searcher(mission: Mission, scene: Scene, vehicle_id: int) -> Searcher:
+    settings = mission.search
+    prior = np.asarray(scene.prior, dtype=np.float64)
+    prior = prior / prior.sum()
+    fleet = tuple(sorted(v.id for v in mission.vehicles))
+    starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in mission.vehicles}
+    ctx = PlannerContext(grid=scene.grid, settings=settings, vehicle_id=vehicle_id, prior=prior,
+                         fleet=fleet, starts_xy_m=starts)
+    return Searcher(vehicle_id=vehicle_id, grid=scene.grid, prior=prior,
+                    planner=make_planner(settings.planner, ctx),
+                    sensor_side_m=settings.sensor_side_m, replan_period_s=settings.step_s,
+                    detection_probability=settings.detection_probability, timer=perf_timer)
+
+
+def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: float,
+              log_path: Path) -> subprocess.Popen:
+    profile = "px4" if v.autopilot == "mavsdk" else v.autopilot
+    lat, lon, alt = mission.origin
+    cmd = [sys.executable, "-m", "vehicle_sim", "--sysid", str(v.id), "--connect", connect,
+           "--profile", profile, "--scene", str(scene_path), "--home", f"{lat},{lon},{alt}",
+           "--speedup", repr(float(speedup)), "--start",
+           f"{v.start_xy_m[0]!r},{v.start_xy_m[1]!r}",
+           "--fov", repr(mission.run.camera_fov_deg)]
+    for name, value in v.sim_params.items():
+        cmd += ["--param", f"{name}={value!r}"]
+    log = open(log_path, "w")  # noqa: SIM115 - the child owns it; closed by the OS
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            env=dict(os.environ), start_new_session=True)
+
+
+def stop_sims(procs: dict[int, subprocess.Popen], timeout_s: float = SIM_STOP_TIMEOUT_S) -> None:
+    for p in procs.values():
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGTERM)
+    for p in procs.values():
+        try:
+            p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+class MissionRunner:
+    def __init__(self, mission: Mission, scene: Scene, *, out_dir: Path, sim: bool,
+                 speedup: float = 1.0, clock: Clock | None = None, progress=None,
+                 gcs_sysid: int = 255) -> None:
+        self.mission, self.scene, self.out_dir = mission, scene, out_dir
+        self.sim, self.speedup = sim, speedup
+        self.clock = clock or (ScaledClock(speedup) if speedup != 1 else WallClock())
+        self.progress = progress
+        self.gcs_sysid = gcs_sysid
+        self.abort = asyncio.Event()
+        self.start = asyncio.Event()
+        self.procs: dict[int, subprocess.Popen] = {}
+        self._signals = 0
+
+    def _on_signal(self) -> None:
+        self._signals += 1
+        self.abort.set()
+        if self._signals > 1:
+            for task in self._tasks:
+                task.cancel()
+
+    async def run(self) -> RunResult:
+        m = self.mission
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        wall0 = perf_timer()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                loop.add_signal_handler(sig, self._on_signal)
+        self._tasks: list[asyncio.Task] = []
+        result = RunResult(mission=m, scene=self.scene, agents=[], links={}, connections={},
+                           out_dir=self.out_dir, speedup=self.speedup)
+        try:
+            await self._open(result)
+            await self._fly(result)
+        finally:
+            stop_sims(self.procs)
+            result.sim_exit_codes = {k: p.returncode for k, p in self.procs.items()}
+            for link in result.links.values():
+                link.close()
+                if link.tlog is not None:
+                    link.tlog.close()
+            for conn in result.connections.values():
+                conn.close()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError):
+                    loop.remove_signal_handler(sig)
+        result.aborted = self.abort.is_set()
+        result.wall_s = perf_timer() - wall0
+        return result
+
+    async def _open(self, result: RunResult) -> None:
+        m, scene = self.mission, self.scene
+        scene_path = self.out_dir / "scene.npz"
+        if self.sim:
+            save_scene(scene, scene_path)
+        grounds = ground_connections(m)
+        epoch = unix_time_s()
+        geo = GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2])
+        bus = MemoryPeerBus([v.id for v in m.vehicles])
+        key = target_key_for(scene)
+        n_targets = len(scene.targets_xy_m) or None
+        alt = m.run.search_alt_m(m.search.sensor_side_m)
+        for v in m.vehicles:
+            text = grounds[v.id]
+            shared = v.connection is not None and text in result.connections
+            conn = result.connections[text] if shared else await MavConnection(text).open()
+            result.connections[text if v.connection else f"{text}#{v.id}"] = conn
+            tlog = TlogWriter(self.out_dir / f"vehicle{v.id}.tlog", now=self.clock.now,
+                              epoch_s=epoch)
+            link = VehicleLink(conn=conn, sysid=v.id, clock=self.clock, gcs_sysid=self.gcs_sysid,
+                               tlog=tlog)
+            result.links[v.id] = link
+            if self.sim:
+                port = conn.transport.bound[1] if hasattr(conn.transport, "bound") else 0
+                log_path = self.out_dir / f"vehicle-sim{v.id}.log"
+                result.sim_logs[v.id] = log_path
+                self.procs[v.id] = spawn_sim(m, v, sim_connect_string(text, port), scene_path,
+                                             self.speedup, log_path)
+            cfg = AgentConfig(vehicle_id=v.id, search_alt_m=alt, time_budget_s=m.time_budget_s,
+                              n_targets=n_targets, setpoint_hz=m.run.setpoint_hz,
+                              belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action)
+            adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
+            result.agents.append(Agent(config=cfg, searcher=make_searcher(m, scene, v.id),
+                                       adapter=adapter, geo=geo, bus=bus, clock=self.clock,
+                                       target_key=key))
+
+    async def _fly(self, result: RunResult) -> None:
+        agents = result.agents
+        self._tasks = [asyncio.ensure_future(a.run(self.start, self.abort)) for a in agents]
+        watch = asyncio.ensure_future(self._watch(result))
+        try:
+            ready = asyncio.gather(*(a.ready.wait() for a in agents))
+            with contextlib.suppress(TimeoutError):
+                from gcs.clock import with_deadline
+
+                await with_deadline(self.clock, ready, self.clock.now() + READY_TIMEOUT_S)
+            t0 = self.clock.now()
+            for a in agents:
+                a.start_time(t0)
+            self.start.set()
+            await asyncio.gather(*self._tasks, return_exceptions=True)
+        finally:
+            watch.cancel()
+            for task in self._tasks:
+                task.cancel()
+            if self.progress is not None:
+                self.progress.close()
+
+    async def _watch(self, result: RunResult) -> None:
+        """Progress every 0.5 s of mission time; a simulator that died is reported."""
+        next_t = self.clock.now()
+        while True:
+            for vid, p in self.procs.items():
+                if p.poll() is not None and result.sim_exit_codes.get(vid) is None:
+                    result.sim_exit_codes[vid] = p.returncode
+            if self.progress is not None:
+                self.progress.update(self, result)
+            next_t += 0.5
+            await self.clock.sleep_until(next_t)

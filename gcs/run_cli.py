@@ -1,0 +1,64 @@
+"""``gcs run`` and ``gcs agent``: argument checks, the runner, the report, the summary."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from dataclasses import replace
+from pathlib import Path
+
+from gcs.mission import MissionFileError, load_mission, load_mission_scene
+
+
+class RunUsageError(Exception):
+    """A bad flag for ``gcs run``; the text names it."""
+
+
+def _check(args: argparse.Namespace) -> None:
+    if not 0 < args.speedup <= 100:
+        raise RunUsageError(f"--speedup: expected a number in (0, 100], got {args.speedup:g}")
+    if args.speedup != 1 and not args.sim:
+        raise RunUsageError("--speedup: only with --sim (real vehicles fly in real time)")
+
+
+def _fly(mission, scene, args, out: Path) -> int:
+    from gcs.live import LiveStatus
+    from gcs.report import write_report
+    from gcs.run import MissionRunner
+
+    if args.sim:
+        for k, v in enumerate(mission.vehicles):
+            if v.connection is not None and not v.connection.startswith(("udpin:", "udp:",
+                                                                         "udpout:")):
+                raise MissionFileError(mission.path, f"vehicles[{k}].connection",
+                                       "--sim needs a UDP connection (udpin: or udpout:)")
+    runner = MissionRunner(mission, scene, out_dir=out, sim=args.sim, speedup=args.speedup,
+                           progress=LiveStatus())
+    result = asyncio.run(runner.run())
+    summary = write_report(result)
+    print(summary)
+    print(f"report: {out / 'report.md'} (and report.json, map.png, *.geojson, *.tlog)")
+    failed = [a for a in result.agents if a.record.error]
+    return 130 if result.aborted else (1 if failed and len(failed) == len(result.agents) else 0)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    _check(args)
+    mission = load_mission(args.mission)
+    scene = load_mission_scene(mission)
+    out = args.out or Path("out") / mission.name
+    return _fly(mission, scene, args, out)
+
+
+def agent_command(args: argparse.Namespace) -> int:
+    _check(args)
+    mission = load_mission(args.mission)
+    chosen = [v for v in mission.vehicles if v.id == args.vehicle]
+    if not chosen:
+        ids = ", ".join(str(v.id) for v in mission.vehicles)
+        raise RunUsageError(f"--vehicle: expected one of the mission's ids ({ids}), "
+                            f"got {args.vehicle}")
+    mission = replace(mission, vehicles=tuple(chosen))
+    scene = load_mission_scene(mission)
+    out = args.out or Path("out") / f"{mission.name}-{args.vehicle}"
+    return _fly(mission, scene, args, out)
