@@ -8,8 +8,10 @@
 The mission's geographic origin is the WGS84 position of the scene origin (ENU 0, 0, 0).
 The conversion is a local tangent plane at that origin with the WGS84 meridional (M)
 and prime-vertical (N) radii of curvature at its latitude: lat = lat0 + north / M,
-lon = lon0 + east / (N cos lat0), alt = alt0 + up. Over a few kilometres this is within
-centimetres of the exact ellipsoidal solution (checked in ``tests/test_geo.py``).
+lon = lon0 + east / (N cos lat0), alt = alt0 + up. Against the exact ellipsoidal
+solution it is off by about 1 cm at 150 m, 10 cm at 1 km and 0.7 m at 2.5 km (and the
+height by the curvature drop d^2 / 2R); checked in ``tests/test_geo.py``. Missions are a
+few hundred metres across.
 """
 
 from __future__ import annotations

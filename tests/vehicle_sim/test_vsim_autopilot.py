@@ -52,3 +52,14 @@ def test_px4_lands_and_disarms_itself_and_refuses_disarm_in_the_air():
     assert v.state().on_ground and ap.armed
     run(v, t, 2.1)  # COM_DISARM_LAND
     assert not ap.armed
+
+
+def test_arm_deny_parameter_refuses_arming_with_a_status_text():
+    for profile in ("px4", "ardupilot"):
+        v = SimVehicle(VehicleConfig(sysid=1, profile=profile, params={"VSIM_ARM_DENY": 1}))
+        ap = v.autopilot
+        assert ap.arm(0.0, True, False) == 2  # DENIED
+        assert not ap.armed
+        assert any("VSIM_ARM_DENY" in text for _, text in ap.statustexts)
+        ap.params.set("VSIM_ARM_DENY", 0)
+        assert ap.arm(0.0, True, False) == 0 and ap.armed

@@ -66,6 +66,7 @@ ARDUPILOT_PARAMS = [
     _p("LAND_SPEED", 50.0, 30.0, 200.0, "final landing speed, cm/s"),
     _p("RTL_ALT", 1500.0, 200.0, 300000.0, "RTL altitude, cm"),
     _p("VSIM_BAT_DRAIN", 1.0, 0.0, 1000.0, "simulator: battery drain multiplier"),
+    _p("VSIM_ARM_DENY", 0, 0, 1, "simulator: 1 refuses every arm request", is_int=True),
 ]
 
 

@@ -206,6 +206,8 @@ class Autopilot:
             self.note(SEV_CRITICAL, "Arming denied: battery low")
             return DENIED
         refusal = self.arm_refusal(t_s)
+        if self.params["VSIM_ARM_DENY"] >= 1:
+            refusal = "refused (VSIM_ARM_DENY)"
         if refusal and not force:
             self.note(SEV_WARNING, f"Arming denied: {refusal}")
             return DENIED

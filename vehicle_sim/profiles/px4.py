@@ -78,6 +78,7 @@ PX4_PARAMS = [
     _p("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "max descent speed, m/s"),
     _p("RTL_RETURN_ALT", 30.0, 0.0, 150.0, "RTL altitude above home, m"),
     _p("VSIM_BAT_DRAIN", 1.0, 0.0, 1000.0, "simulator: battery drain multiplier"),
+    _p("VSIM_ARM_DENY", 0, 0, 1, "simulator: 1 refuses every arm request", is_int=True),
 ]
 
 
