@@ -29,6 +29,7 @@ from gcs.clock import Clock
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import Autopilot
 from gcs.link.camera import CameraDetection
+from gcs.link.commands import CommandRejected
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
 from gcs.searcher import PeerState, Searcher
@@ -136,6 +137,11 @@ class Agent:
             rec.error = rec.error or "cancelled"
             raise
         except Exception as e:  # noqa: BLE001 - reported, and the others fly on
+            if isinstance(e, CommandRejected):  # its reason follows the ACK as a STATUSTEXT
+                before = self.ap.state.last_text
+                with contextlib.suppress(Exception):
+                    await self.ap.link.wait_for("status text", lambda s: s.last_text != before,
+                                                1.0)
             rec.error = f"{rec.phase}: {e}" + _text_hint(self.ap.state.last_text)
             log.warning("vehicle %d: %s", self.cfg.vehicle_id, rec.error)
         finally:
@@ -207,8 +213,8 @@ class Agent:
                 rec.end_reason = reason
                 return
             next_t += period
-            if next_t < self.clock.now() - 5 * period:
-                next_t = self.clock.now()  # far behind (a stall): do not burst
+            if next_t < self.clock.now() - 1.0:
+                next_t = self.clock.now()  # more than 1 s behind: skip, do not burst
             await self.clock.sleep_until(next_t)
 
     def _tick(self, t: float, abort: asyncio.Event) -> str | None:

@@ -57,6 +57,8 @@ class RunResult:
     sim_exit_codes: dict[int, int | None] = field(default_factory=dict)
     wall_s: float = 0.0
     speedup: float = 1.0
+    #: tlog time stamp (Unix seconds on the mission clock) of the search start, t = 0
+    search_start_tlog_s: float | None = None
 
 
 def target_key_for(scene: Scene):
@@ -162,6 +164,9 @@ class MissionRunner:
 
     async def run(self) -> RunResult:
         m = self.mission
+        # planner threads must not hold the event loop (and so the setpoint streams)
+        # for the default 5 ms at a time: at speedup 20 that is 0.1 s of mission time
+        sys.setswitchinterval(0.001)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         wall0 = perf_timer()
         loop = asyncio.get_running_loop()
@@ -197,6 +202,7 @@ class MissionRunner:
             save_scene(scene, scene_path)
         grounds = ground_connections(m)
         epoch = unix_time_s()
+        self._epoch = epoch
         geo = GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2])
         bus = MemoryPeerBus([v.id for v in m.vehicles])
         key = target_key_for(scene)
@@ -237,6 +243,7 @@ class MissionRunner:
 
                 await with_deadline(self.clock, ready, self.clock.now() + READY_TIMEOUT_S)
             t0 = self.clock.now()
+            result.search_start_tlog_s = self._epoch + t0
             for a in agents:
                 a.start_time(t0)
             self.start.set()

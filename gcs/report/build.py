@@ -80,11 +80,13 @@ def build_report(result) -> dict:
                            for d in rec.detections],
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
+            "search_end_t_s": rec.samples[-1][0] if rec.samples else None,
             "link": link_stats(a, link, conn),
         })
     metrics["run"] = {"speedup": result.speedup, "wall_s": result.wall_s,
                       "aborted": result.aborted, "origin": list(m.origin),
                       "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
+                      "search_start_tlog_s": result.search_start_tlog_s,
                       "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()}}
     metrics["vehicle_runs"] = runs
     return metrics

@@ -1,0 +1,174 @@
+"""Acceptance: ``gcs run --sim`` flies missions end to end with real vehicle-sim
+processes and sockets on 127.0.0.1 (integration)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from gcs.mission import load_mission, load_mission_scene
+from gcs.sim import fleet_for, simulate
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parents[1]
+SPEEDUP = 20  # 3 vehicles at 15 Hz of simulated time: 900 setpoints per wall second
+
+
+def gcs_run(mission: Path, out: Path, speedup: float = SPEEDUP, timeout_s: float = 150):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    return subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim",
+                           "--speedup", str(speedup), "--out", str(out)],
+                          capture_output=True, text=True, timeout=timeout_s, env=env, cwd=ROOT)
+
+
+def demo_variant(tmp: Path, autopilots: dict[int, str]) -> Path:
+    text = (ROOT / "missions" / "demo.toml").read_text()
+    for vid, ap in autopilots.items():
+        text = text.replace(f"id = {vid}\n", f"id = {vid}\nautopilot = \"{ap}\"\n")
+    path = tmp / "demo.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("demo")
+    mission = demo_variant(tmp, {2: "ardupilot"})
+    out = tmp / "out"
+    proc = gcs_run(mission, out)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return mission, out, json.loads((out / "report.json").read_text()), proc
+
+
+def test_demo_finds_every_target_and_every_vehicle_lands_disarmed(demo):
+    _, out, r, proc = demo
+    assert r["targets_total"] == 12 and r["targets_found"] == 12
+    assert sorted(f["target"] for f in r["found"]) == list(range(12))
+    assert {v["autopilot"] for v in r["vehicle_runs"]} == {"px4", "ardupilot"}
+    for v in r["vehicle_runs"]:
+        assert v["error"] is None, v
+        assert v["phase"] == "done" and v["landed_at_end"] and not v["armed_at_end"]
+    assert "report:" in proc.stdout
+    for name in ("report.md", "map.png", "detections.geojson", "paths.geojson"):
+        assert (out / name).stat().st_size > 0
+    assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def setpoint_times(tlog: Path) -> np.ndarray:
+    m = mavutil.mavlink_connection(str(tlog))
+    t = []
+    while m.recv_match(type="SET_POSITION_TARGET_LOCAL_NED") is not None:
+        t.append(m.timestamp)
+    return np.array(t)
+
+
+def test_tlogs_show_setpoints_at_10_hz_or_more_in_every_second_of_the_search(demo):
+    _, out, r, _ = demo
+    for v in r["vehicle_runs"]:
+        t = setpoint_times(out / f"vehicle{v['id']}.tlog")
+        assert v["link"]["setpoints_sent"] == len(t)
+        # tlog stamps run on mission (simulated) time; the search is [start, end]
+        t0 = r["run"]["search_start_tlog_s"]
+        t = t[(t >= t0) & (t <= t0 + v["search_end_t_s"])]
+        assert len(t) > 1000 and t[-1] - t[0] > 0.9 * v["search_end_t_s"]
+        assert len(t) / (t[-1] - t[0]) >= 10.0
+        edges = np.arange(t[0], t[-1] - 1.0, 1.0)
+        counts = np.searchsorted(t, edges + 1.0) - np.searchsorted(t, edges)
+        assert counts.min() >= 10, (v["id"], counts.min())
+        assert np.diff(t).max() < 0.5  # and never a gap PX4 would call a lost stream
+
+
+def test_full_stack_is_within_15_percent_of_gcs_simulate(demo):
+    mission_path, _, r, _ = demo
+    m = load_mission(mission_path)
+    scene = load_mission_scene(m)
+    ideal = simulate(grid=scene.grid, prior=scene.prior, targets_xy_m=scene.targets_xy_m,
+                     settings=m.search, vehicles=fleet_for(m, scene, None),
+                     time_budget_s=m.time_budget_s, dt_s=m.sim.dt_s, seed=m.sim.seed).metrics
+    for key in ("working_time_s", "total_path_length_m"):
+        gap = r[key] / ideal[key] - 1.0
+        assert abs(gap) <= 0.15, (key, r[key], ideal[key])
+
+
+def check_position(pos) -> None:
+    assert isinstance(pos, list) and len(pos) in (2, 3)
+    assert all(isinstance(c, int | float) for c in pos)
+    lon, lat = pos[0], pos[1]
+    assert -180 <= lon <= 180 and -90 <= lat <= 90
+    # RFC 7946 order is [lon, lat]: the mission is near 47.40 N, 8.55 E
+    assert abs(lat - 47.398) < 0.01 and abs(lon - 8.546) < 0.01
+
+
+def check_feature_collection(doc) -> list:
+    assert doc["type"] == "FeatureCollection" and isinstance(doc["features"], list)
+    for f in doc["features"]:
+        assert f["type"] == "Feature" and isinstance(f["properties"], dict)
+        g = f["geometry"]
+        if g["type"] == "Point":
+            check_position(g["coordinates"])
+        elif g["type"] == "LineString":
+            assert len(g["coordinates"]) >= 2
+            for p in g["coordinates"]:
+                check_position(p)
+        else:
+            raise AssertionError(f"unexpected geometry {g['type']}")
+    return doc["features"]
+
+
+def test_geojson_is_valid_wgs84_geojson(demo):
+    _, out, r, _ = demo
+    dets = check_feature_collection(json.loads((out / "detections.geojson").read_text()))
+    paths = check_feature_collection(json.loads((out / "paths.geojson").read_text()))
+    assert len(dets) == r["targets_found"]
+    assert {f["properties"]["vehicle"] for f in paths} == {1, 2, 3}
+    assert all(f["geometry"]["type"] == "Point" for f in dets)
+
+
+def test_a_vehicle_that_refuses_to_arm_is_reported_and_the_others_fly(tmp_path):
+    mission = tmp_path / "refuse.toml"
+    mission.write_text("""
+[mission]
+name = "refuse"
+time_budget_s = 400.0
+[scene]
+generator = "blobs"
+seed = 3
+width_m = 40.0
+height_m = 30.0
+n_blobs = 2
+n_targets = 3
+n_starts = 2
+[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+[[vehicles]]
+id = 1
+start = [10.0, 2.5]
+[[vehicles]]
+id = 2
+start = [30.0, 2.5]
+autopilot = "ardupilot"
+sim_params = { VSIM_ARM_DENY = 1 }
+""")
+    out = tmp_path / "out"
+    proc = gcs_run(mission, out, timeout_s=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    r = json.loads((out / "report.json").read_text())
+    v1, v2 = sorted(r["vehicle_runs"], key=lambda v: v["id"])
+    assert v2["phase"] == "failed" and "COMPONENT_ARM_DISARM rejected: DENIED" in v2["error"]
+    assert "VSIM_ARM_DENY" in v2["error"] and "takeoff" in v2["error"]
+    assert not v2["armed_at_end"]
+    assert v1["error"] is None and v1["phase"] == "done"
+    assert v1["landed_at_end"] and not v1["armed_at_end"] and v1["link"]["setpoints_sent"] > 100
+    assert "vehicle 2 (ardupilot): failed" in proc.stdout
