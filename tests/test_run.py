@@ -18,7 +18,9 @@ from gcs.sim import fleet_for, simulate
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
-SPEEDUP = 20  # 3 vehicles at 15 Hz of simulated time: 900 setpoints per wall second
+# the issue's command runs at speedup 10 (about 45 s wall on 2 cores); at 20 the planner
+# step's latency (up to 0.6 s of mission time) pushes the working-time gap to 12-16%
+SPEEDUP = 10
 
 
 def gcs_run(mission: Path, out: Path, speedup: float = SPEEDUP, timeout_s: float = 150):
@@ -162,7 +164,7 @@ autopilot = "ardupilot"
 sim_params = { VSIM_ARM_DENY = 1 }
 """)
     out = tmp_path / "out"
-    proc = gcs_run(mission, out, timeout_s=120)
+    proc = gcs_run(mission, out, speedup=20, timeout_s=120)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     r = json.loads((out / "report.json").read_text())
     v1, v2 = sorted(r["vehicle_runs"], key=lambda v: v["id"])
