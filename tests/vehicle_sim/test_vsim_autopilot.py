@@ -74,3 +74,14 @@ def test_gps_noise_is_seeded_and_has_the_configured_size():
     sd = math.sqrt(sum(x * x for x in north) / len(north))
     assert 0.8 < sd < 3.2  # 2 m configured; ~25 correlation times in the sample
     assert SimVehicle(VehicleConfig(sysid=1, seed=5)).measured_pos_ned_m() == (0.0, 0.0, 0.0)
+
+
+def test_arm_deny_parameter_refuses_arming_with_a_status_text():
+    for profile in ("px4", "ardupilot"):
+        v = SimVehicle(VehicleConfig(sysid=1, profile=profile, params={"VSIM_ARM_DENY": 1}))
+        ap = v.autopilot
+        assert ap.arm(0.0, True, False) == 2  # DENIED
+        assert not ap.armed
+        assert any("VSIM_ARM_DENY" in text for _, text in ap.statustexts)
+        ap.params.set("VSIM_ARM_DENY", 0)
+        assert ap.arm(0.0, True, False) == 0 and ap.armed
