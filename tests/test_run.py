@@ -164,7 +164,7 @@ autopilot = "ardupilot"
 sim_params = { VSIM_ARM_DENY = 1 }
 """)
     out = tmp_path / "out"
-    proc = gcs_run(mission, out, speedup=20, timeout_s=120)
+    proc = gcs_run(mission, out, speedup=10, timeout_s=120)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     r = json.loads((out / "report.json").read_text())
     v1, v2 = sorted(r["vehicle_runs"], key=lambda v: v["id"])

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-import os
+import random
 import shutil
 import subprocess
 import sys
@@ -95,7 +95,8 @@ def test_malformed_input_is_dropped_and_counted_never_raised():
         VehicleLink(conn=conn, sysid=1, clock=ManualClock())
         good = frame(M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
         bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
-        for junk in (b"", b"\xfd", b"hello world", bad_crc, good[:7], os.urandom(300)):
+        noise = random.Random(7).randbytes(300)  # seeded: the same junk every run
+        for junk in (b"", b"\xfd", b"hello world", bad_crc, good[:7], noise):
             conn.receive(junk)
         conn.receive(frame(M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)))
         c = conn.counters
