@@ -160,19 +160,21 @@ class LookaheadPlanner:
 
     def _endgame(self, now_s: float, state: VehicleState, peers, belief: Belief,
                  best: TreeResult | None) -> Plan | None:
-        """Sweep the region's remnants lane by lane while that yields more belief per
-        metre than the tree's best branch (module gcs.planner.endgame); None: the
-        tree leads."""
+        """Sweep this vehicle's share of the remnants lane by lane while that yields more
+        belief per metre than the tree's best branch (module gcs.planner.endgame);
+        None: the tree leads."""
         p = np.asarray(state.p_xy_m, dtype=np.float64)
         side = self.settings.sensor_side_m
-        segments, field, floor = self._work(p, peers, belief)
-        if not segments:
+        work = self._work(p, peers, belief)
+        if work is None:
             return None
+        field, floor, along = work
         route = self._route
         if route is not None and not route.done and self._still_mine(peers, field, floor):
-            plan = self._route.plan(now_s, state, mode="sweep")
+            plan = route.plan(now_s, state, mode="sweep")
             if plan is not None:
                 return plan
+        segments = lane_segments(self.grid, field, side, floor, along_x=along)
         entry, exit_, rate = best_segment(segments, p, side)
         if not self._sweeping:
             tree_rate = 0.0 if best is None else best.gain / self._discounted_reach_m
@@ -184,27 +186,24 @@ class LookaheadPlanner:
         return self._route.plan(now_s, state, mode="sweep")
 
     def _work(self, p: np.ndarray, peers, belief: Belief):
-        """(lane segments, the field they cover, its floor) of what to sweep next: the
-        vehicle's own band, else (its band done) anywhere; first the cells above
-        ``endgame_floor``, and once those are all swept, every cell still holding
-        belief (a target can hide in ground the prior rates near zero)."""
-        side = self.settings.sensor_side_m
-        f = self.settings.endgame_floor / belief.values.size
-        for floor in (f, 0.0):
-            field, along = belief.values, None
+        """(field, floor, lanes along x?) of what to sweep next, or None if nothing is
+        left: the vehicle's own band, else (its band done) anywhere; first the cells
+        above ``endgame_floor``, and once those are all swept, every cell still holding
+        belief (a target can hide in ground the prior rates near zero). Lane segments
+        are laid over ``field`` only when a new one must be chosen."""
+        for floor in (self.settings.endgame_floor / belief.values.size, 0.0):
+            active = belief.values > floor
+            if not active.any():
+                continue
             if peers:  # this vehicle's band of the work; lanes along the band's long side
                 known = {self.vehicle_id: p, **peers}
                 anchors = {k: self.starts_xy_m.get(k, q) for k, q in known.items()}
-                slab = work_slab(self.grid, belief.values > floor, self.vehicle_id, anchors,
-                                 side)
-                field, along = np.where(slab.mask, belief.values, 0.0), slab.along_x
-            segments = lane_segments(self.grid, field, side, floor, along_x=along)
-            if segments:
-                return segments, field, floor
-            segments = lane_segments(self.grid, belief.values, side, floor)
-            if segments:
-                return segments, belief.values, floor
-        return [], belief.values, 0.0
+                slab = work_slab(self.grid, active, self.vehicle_id, anchors,
+                                 self.settings.sensor_side_m)
+                if (active & slab.mask).any():
+                    return np.where(slab.mask, belief.values, 0.0), floor, slab.along_x
+            return belief.values, floor, None
+        return None
 
     def _still_mine(self, peers, field: np.ndarray, floor: float) -> bool:
         """Whether the segment being swept still ends on work of this vehicle's share
