@@ -5,11 +5,10 @@ from __future__ import annotations
 import collections
 import os
 
-os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK20", "1")  # also set in tests/conftest.py, for mavutil
 
 from pymavlink import mavutil  # noqa: E402
-
-M = mavutil.mavlink
+from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402  (MAVLink 2, always)
 
 
 class Client:
