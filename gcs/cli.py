@@ -125,7 +125,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         grid=scene.grid, prior=scene.prior, targets_xy_m=scene.targets_xy_m,
         settings=settings, vehicles=vehicles, time_budget_s=mission.time_budget_s,
         dt_s=mission.sim.dt_s, seed=seed, mission_name=mission.name,
-        timer=None if args.no_timing else perf_timer, progress=bar,
+        timer=None if args.no_timing else perf_timer, progress=bar, network=mission.network,
     )
     bar.close()
     if args.json:

@@ -47,6 +47,8 @@ class Searcher:
         replan_period_s: float,
         detection_probability: float = 1.0,
         timer: Callable[[], float] | None = None,
+        peer_timeout_s: float | None = None,
+        extrapolate_max_s: float = 0.0,
     ):
         self.vehicle_id = vehicle_id
         self.belief = Belief(grid, prior, detection_probability=detection_probability)
@@ -58,16 +60,22 @@ class Searcher:
         self.plan_t_s = -np.inf
         self.step_s: list[float] = []
         self._timer = timer
+        #: peers not heard for this long are left out of the partition (None: never)
+        self.peer_timeout_s = peer_timeout_s
+        #: peer positions are extrapolated along their velocity by their age, up to this
+        self.extrapolate_max_s = extrapolate_max_s
+        self._heard_s: dict[int, float] = {}
 
     def observe(self, p_xy_m: np.ndarray) -> float:
         """Apply this vehicle's own look at its actual position."""
         return self.belief.observe(float(p_xy_m[0]), float(p_xy_m[1]), self.sensor_side_m)
 
-    def hear(self, peer: PeerState) -> bool:
+    def hear(self, peer: PeerState, now_s: float | None = None) -> bool:
         """Take a peer's state; stale or duplicate messages (by seq) are ignored.
 
         As in the paper's map update, the peer's footprint at the reported
-        position is applied to this vehicle's own belief.
+        position is applied to this vehicle's own belief. ``now_s`` is when it
+        arrived (default: its own time stamp), for the peer timeout.
         """
         if peer.id == self.vehicle_id:
             return False
@@ -75,11 +83,28 @@ class Searcher:
         if last is not None and peer.seq <= last.seq:
             return False
         self.peers[peer.id] = peer
+        self._heard_s[peer.id] = peer.t_s if now_s is None else now_s
         self.belief.observe(float(peer.p_xy_m[0]), float(peer.p_xy_m[1]), self.sensor_side_m)
         return True
 
-    def peer_positions(self) -> dict[int, np.ndarray]:
-        return {pid: s.p_xy_m for pid, s in self.peers.items()}
+    def forget(self, peer_id: int) -> None:
+        """Drop a peer (its liveliness ended): the partition absorbs its region."""
+        self.peers.pop(peer_id, None)
+        self._heard_s.pop(peer_id, None)
+
+    def peer_positions(self, now_s: float | None = None) -> dict[int, np.ndarray]:
+        """Where the peers are believed to be at ``now_s``: peers silent for longer than
+        ``peer_timeout_s`` are left out, the others extrapolated (``extrapolate_max_s``)."""
+        if now_s is None:
+            return {pid: s.p_xy_m for pid, s in self.peers.items()}
+        out = {}
+        for pid, s in self.peers.items():
+            if (self.peer_timeout_s is not None
+                    and now_s - self._heard_s.get(pid, s.t_s) > self.peer_timeout_s):
+                continue
+            age = min(max(now_s - s.t_s, 0.0), self.extrapolate_max_s)
+            out[pid] = s.p_xy_m + age * s.v_xy_mps if age > 0 else s.p_xy_m
+        return out
 
     def due(self, now_s: float) -> bool:
         if self.plan is None:
@@ -91,7 +116,7 @@ class Searcher:
 
     def replan(self, now_s: float, state: VehicleState) -> Plan:
         t0 = self._timer() if self._timer else 0.0
-        self.plan = self.planner.step(now_s, state, self.peer_positions(), self.belief)
+        self.plan = self.planner.step(now_s, state, self.peer_positions(now_s), self.belief)
         if self._timer:
             self.step_s.append(self._timer() - t0)
         self.plan_t_s = now_s

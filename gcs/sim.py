@@ -22,6 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.mission.network import NetworkSpec
+from gcs.peers.crdt import CoverageSummary, CoverageSync
+from gcs.peers.simbus import LossyBus
 from gcs.planner.base import PlannerContext, VehicleState
 from gcs.planner.belief import FoundTargets, targets_in_footprint
 from gcs.planner.config import SearchSettings
@@ -66,6 +69,7 @@ class _Track:
     seq: int = 0
     idle_since_s: float | None = None
     samples: list[tuple[float, float, float]] = field(default_factory=list)
+    sync: CoverageSync | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,8 +91,14 @@ def simulate(
     mission_name: str = "",
     timer: Callable[[], float] | None = None,
     progress: Progress | None = None,
+    network: NetworkSpec | None = None,
 ) -> SimResult:
-    """Fly one mission in simulated time and return its metrics (see gcs.metrics)."""
+    """Fly one mission in simulated time and return its metrics (see gcs.metrics).
+
+    With ``network`` the peer messages (states, and coverage/detection summaries merged
+    as a CRDT) go through the seeded link emulator in simulated time; without it every
+    state arrives on the next tick, exactly as before.
+    """
     rng = np.random.default_rng(seed)
     fleet = tuple(sorted(v.id for v in vehicles))
     starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in vehicles}
@@ -97,16 +107,24 @@ def simulate(
     for v in sorted(vehicles, key=_vid):
         ctx = PlannerContext(grid=grid, settings=settings, vehicle_id=v.id, prior=norm_prior,
                              fleet=fleet, starts_xy_m=starts)
-        tracks.append(_make_track(v, ctx, timer))
+        tracks.append(_make_track(v, ctx, timer, network))
     found = FoundTargets()
     bus = MemoryBus()
+    lossy = None if network is None else LossyBus(
+        network.model, list(fleet), positions=lambda: {tr.id: tr.p for tr in tracks})
     n_targets = len(targets_xy_m)
     t, tick, end_t = 0.0, 0, None
     while True:
-        bus.flip()
-        for tr in tracks:
-            for msg in bus.deliver(tr.id):
-                tr.searcher.hear(msg)
+        if lossy is None:
+            bus.flip()
+            for tr in tracks:
+                for msg in bus.deliver(tr.id):
+                    tr.searcher.hear(msg)
+        else:
+            lossy.flip(t)
+            for tr in tracks:
+                for msg in lossy.deliver(tr.id):
+                    _receive(tr, msg, t)
         for tr in tracks:
             _look(tr, t, grid, targets_xy_m, settings, found, rng)
         if n_targets and len(found) == n_targets:
@@ -119,8 +137,15 @@ def simulate(
             break
         for tr in tracks:
             tr.seq += 1
-            bus.publish(PeerState(id=tr.id, t_s=t, seq=tr.seq, p_xy_m=tr.p.copy(),
-                                  v_xy_mps=tr.v.copy(), goal_xy_m=tr.searcher.plan.goal_xy_m))
+            state = PeerState(id=tr.id, t_s=t, seq=tr.seq, p_xy_m=tr.p.copy(),
+                              v_xy_mps=tr.v.copy(), goal_xy_m=tr.searcher.plan.goal_xy_m)
+            if lossy is None:
+                bus.publish(state)
+                continue
+            lossy.publish(state, t)
+            summary = tr.sync.outgoing(t, tr.searcher.belief)
+            if summary is not None:
+                lossy.publish(summary, t)
         tick += 1
         t = tick * dt_s
         for tr in tracks:
@@ -138,6 +163,8 @@ def simulate(
         step_s=[s for tr in tracks for s in tr.searcher.step_s] if timer else None,
         ideal=prior_rank_ideal(grid, norm_prior, targets_xy_m, settings.sensor_side_m),
     )
+    if lossy is not None:
+        metrics["network"] = _network_metrics(lossy, tracks, found)
     return SimResult(metrics=metrics, tracks={tr.id: np.array(tr.samples) for tr in tracks})
 
 
@@ -168,16 +195,22 @@ def _vid(v: SimVehicle) -> int:
     return v.id
 
 
-def _make_track(v: SimVehicle, ctx: PlannerContext, timer) -> _Track:
+def _make_track(v: SimVehicle, ctx: PlannerContext, timer, network: NetworkSpec | None) -> _Track:
     settings = ctx.settings
     planner = make_planner(settings.planner, ctx)
+    peers = {} if network is None else {"peer_timeout_s": network.peer_timeout_s,
+                                        "extrapolate_max_s": network.extrapolate_max_s}
     searcher = Searcher(
         vehicle_id=v.id, grid=ctx.grid, prior=ctx.prior, planner=planner,
         sensor_side_m=settings.sensor_side_m, replan_period_s=settings.step_s,
-        detection_probability=settings.detection_probability, timer=timer,
+        detection_probability=settings.detection_probability, timer=timer, **peers,
     )
     p = np.array(v.start_xy_m, dtype=np.float64)
     tr = _Track(id=v.id, searcher=searcher, p=p, v=np.zeros(2), a=np.zeros(2))
+    if network is not None:
+        tr.sync = CoverageSync(vehicle_id=v.id, base=searcher.belief.values,
+                               coverage_period_s=network.coverage_period_s,
+                               snapshot_period_s=network.snapshot_period_s)
     tr.samples.append((0.0, float(p[0]), float(p[1])))
     return tr
 
@@ -190,7 +223,28 @@ def _look(tr: _Track, t, grid, targets_xy_m, settings, found: FoundTargets, rng)
             continue
         if settings.detection_probability < 1.0 and rng.random() >= settings.detection_probability:
             continue
-        found.record(int(k), tr.id, t, tr.path_m)
+        if found.record(int(k), tr.id, t, tr.path_m) and tr.sync is not None:
+            tr.sync.record_found(int(k), t)
+
+
+def _receive(tr: _Track, msg, t: float) -> None:
+    if isinstance(msg, CoverageSummary):
+        tr.sync.incoming(msg, tr.searcher.belief)
+    else:
+        tr.searcher.hear(msg, now_s=t)
+
+
+def _network_metrics(lossy: LossyBus, tracks: list[_Track], found: FoundTargets) -> dict:
+    """Link statistics, and what each vehicle's replica knows of the team's detections."""
+    tot = lossy.emulator.totals()
+    known = {tr.id: sorted(tr.sync.replica.found) for tr in tracks}
+    return {
+        "messages_sent": tot.sent, "messages_delivered": tot.delivered,
+        "bytes_sent": tot.bytes_sent, "lost": dict(tot.lost),
+        "found_known_by_vehicle": {str(k): len(v) for k, v in known.items()},
+        "found_known_not_found": sorted({k for v in known.values() for k in v} - {
+            d.target for d in found.detections}),
+    }
 
 
 def _maybe_replan(tr: _Track, t: float) -> None:

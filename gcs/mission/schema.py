@@ -61,13 +61,15 @@ from gcs.mission.flight import (
     parse_vehicle_flight,
 )
 from gcs.mission.generate import GeneratorParamError, check_generator_params, generate_scene
+from gcs.mission.network import NetworkSpec, ZenohSpec, parse_network, parse_zenoh
 from gcs.mission.scene import Scene, load_scene
 from gcs.planner.config import SearchSettings, check_field
 
-TABLES = ("mission", "scene", "search", "sim", "run", "vehicles")
+TABLES = ("mission", "scene", "search", "sim", "run", "network", "zenoh", "vehicles")
 #: [[vehicles]] is required too, and checked with the vehicles
 _REQUIRED_TABLES = {t: f"a [{t}] table" for t in ("mission", "scene", "search")}
-_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[[vehicles]]")
+_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[network]", "[zenoh]",
+                 "[[vehicles]]")
 REQUIRED_SEARCH_KEYS = ("planner", "lookahead_steps", "vmax_mps", "amax_mps2", "sensor_side_m")
 MAX_VEHICLE_ID = 250
 MAX_DT_S = 1.0
@@ -120,6 +122,9 @@ class Mission:
     #: WGS84 (lat_deg, lon_deg, alt_m) of the scene origin
     origin: tuple[float, float, float] = DEFAULT_ORIGIN
     run: RunSpec = field(default_factory=RunSpec)
+    #: None when the mission has no [network] table: ideal links (gcs.mission.network)
+    network: NetworkSpec | None = None
+    zenoh: ZenohSpec = field(default_factory=ZenohSpec)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -293,7 +298,12 @@ def load_mission(path: str | PathLike[str]) -> Mission:
     origin = (parse_origin(p, mission_table["origin"]) if "origin" in mission_table
               else DEFAULT_ORIGIN)
     run = parse_run(p, _table(p, data, "run"))
+    network = (parse_network(p, data["network"], {v.id for v in vehicles})
+               if "network" in data else None)
+    zenoh = parse_zenoh(p, data.get("zenoh", {}))
     return Mission(
+        network=network,
+        zenoh=zenoh,
         origin=origin,
         run=run,
         path=p,
