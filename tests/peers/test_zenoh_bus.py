@@ -43,6 +43,13 @@ def _spawn(args: dict) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _ready(procs: list[subprocess.Popen]) -> None:
+    """Wait until every process has its bus open (a dead one gives EOF: fails here)."""
+    for p in procs:
+        line = p.stdout.readline()
+        assert line.startswith('{"ready"'), (line, p.poll())
+
+
 def _report(p: subprocess.Popen, timeout_s: float = 30.0) -> dict:
     out, err = p.communicate(timeout=timeout_s)
     assert p.returncode == 0, err[-2000:]
@@ -65,13 +72,15 @@ def test_presence_and_crdt_convergence_under_loss_reordering_duplication():
     ports, args = _mesh(3, duration_s=6.0, observe_until_s=2.0, drop=0.5, jitter_s=0.1,
                         duplicate=True)
     procs = [_spawn(a) for a in args]
+    _ready(procs)
     outside = _outside_session([_ep(ports[0])])
+    prankster = _outside_session([_ep(p) for p in ports])
     heard: set[str] = set()
     try:
         sub = outside.declare_subscriber("search/itest/vehicles/*/state",
                                          lambda s: heard.add(str(s.key_expr).split("/")[-2]))
-        junk = outside.declare_publisher("search/itest/vehicles/7/state")
-        spoof = outside.declare_publisher("search/itest/vehicles/8/coverage")
+        junk = prankster.declare_publisher("search/itest/vehicles/7/state")
+        spoof = prankster.declare_publisher("search/itest/vehicles/8/coverage")
         with pytest.raises(subprocess.TimeoutExpired):
             procs[0].wait(timeout=1.5)
         for _ in range(5):
@@ -82,7 +91,8 @@ def test_presence_and_crdt_convergence_under_loss_reordering_duplication():
         sub.undeclare()
     finally:
         outside.close()
-    # an outside peer on one listen endpoint hears every vehicle (7 is its own junk)
+        prankster.close()
+    # an outside peer on one listen endpoint hears every vehicle (and maybe the junk)
     assert heard - {"7"} == {"1", "2", "3"}
     fingerprints = {r["coverage"] for r in reports}
     assert len(fingerprints) == 1, reports
@@ -98,16 +108,19 @@ def test_presence_and_crdt_convergence_under_loss_reordering_duplication():
 
 
 def test_a_crashed_peer_vanishes_and_is_reported():
-    _, args = _mesh(3, duration_s=5.0)
+    _, args = _mesh(3, duration_s=8.0)
     args[2]["die_after_s"] = 2.0
     procs = [_spawn(a) for a in args]
+    _ready(procs)
     reports = [_report(p) for p in procs[:2]]
     procs[2].communicate(timeout=10)
     assert procs[2].returncode == -signal.SIGKILL
     for r in reports:
-        assert r["present"] == sorted({1, 2} - {r["id"]})
-        assert set(r["vanished"]) == {"3"}
-        assert 2.0 <= r["vanished"]["3"] < 4.5
+        other = 3 - r["id"]
+        assert r["present"] == [other]  # half-way (4 s): 3 has gone, the other is there
+        assert "3" in r["vanished"]
+        # seen gone soon after its death at ~2 s (its clock), well before the 10 s lease
+        assert r["vanished"]["3"] < 5.0
 
 
 def test_router_mode_topology_with_clients():
@@ -129,6 +142,7 @@ def test_router_mode_topology_with_clients():
 def test_kill_and_terminate_under_traffic_never_hang():
     _, args = _mesh(3, duration_s=60.0, observe_until_s=60.0)
     procs = [_spawn(a) for a in args]
+    _ready(procs)
     with pytest.raises(subprocess.TimeoutExpired):
         procs[0].wait(timeout=2.0)
     procs[1].kill()

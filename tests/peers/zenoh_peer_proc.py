@@ -4,7 +4,8 @@
 seeded random part of a small grid until ``observe_until_s``, shares coverage and one
 detection through the CRDT (deltas, every one sent twice with ``duplicate``), and prints
 one JSON report on exit (after ``duration_s``, or on SIGTERM). ``die_after_s`` makes it
-SIGKILL itself under traffic. ``present`` is who was alive half-way through.
+SIGKILL itself under traffic. Its first line, ``{"ready": id}``, says the bus is open
+(and SIGTERM is handled from then on). ``present`` is who was alive half-way through.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ async def main(a: dict) -> dict:
     found: set[int] = set()
     present_mid: list[int] | None = None
     with ZenohPeerBus(cfg, clock) as bus:
+        print(json.dumps({"ready": me}), flush=True)
         t, seq, next_t = 0.0, 0, 0.0
         while not stop.is_set() and t < a["duration_s"]:
             t = clock.now()
