@@ -93,25 +93,9 @@ class Coverage:
 
 
 def lower_belief(belief: Belief, cells: np.ndarray, values: np.ndarray) -> float:
-    """Lower ``belief`` to ``values`` at ``cells`` where it is higher; returns the mass removed.
-
-    Belief has no public "lower" method; this keeps its running total and its dirty
-    rectangles (read by the ray caches) right. It belongs in Belief once planner/ is free.
-    """
-    flat = belief.values.reshape(-1)
-    cells = np.asarray(cells, dtype=np.int64)
-    down = values < flat[cells]
-    if not down.any():
-        return 0.0
-    idx = cells[down]
-    removed = float((flat[idx] - values[down]).sum())
-    flat[idx] = values[down]
-    belief.observed.reshape(-1)[idx] = True
-    rows, cols = np.divmod(idx, belief.values.shape[1])
-    belief._removed += removed  # noqa: SLF001 - see the docstring
-    belief._dirty.append((int(rows.min()), int(rows.max()) + 1,  # noqa: SLF001
-                          int(cols.min()), int(cols.max()) + 1))
-    return removed
+    """Lower ``belief`` to ``values`` at ``cells`` where it is higher (:meth:`Belief.lower`);
+    returns the mass removed."""
+    return belief.lower(cells, values)
 
 
 class CoverageSync:

@@ -58,6 +58,26 @@ class Belief:
             self._dirty.append((rows.start, rows.stop, cols.start, cols.stop))
         return removed
 
+    def lower(self, cells: np.ndarray, values: np.ndarray) -> float:
+        """Lower the belief to ``values`` at the flat cell indices ``cells`` wherever it is
+        higher (a peer's coverage heard second-hand); returns the mass removed. Keeps the
+        running total and the dirty rectangles (read by the ray caches) right."""
+        flat = self.values.reshape(-1)
+        cells = np.asarray(cells, dtype=np.int64)
+        values = np.asarray(values, dtype=np.float64)
+        down = values < flat[cells]
+        if not down.any():
+            return 0.0
+        idx = cells[down]
+        removed = float((flat[idx] - values[down]).sum())
+        flat[idx] = values[down]
+        self.observed.reshape(-1)[idx] = True
+        rows, cols = np.divmod(idx, self.values.shape[1])
+        self._removed += removed
+        self._dirty.append((int(rows.min()), int(rows.max()) + 1,
+                            int(cols.min()), int(cols.max()) + 1))
+        return removed
+
     def mass(self, mask: np.ndarray | None = None) -> float:
         """Belief left, in the whole map or within ``mask`` (a full sum)."""
         return float(self.values.sum() if mask is None else self.values[mask].sum())
