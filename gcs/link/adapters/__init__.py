@@ -1,6 +1,6 @@
 """Autopilot adapters behind one small interface (:class:`Autopilot` in ``base``)."""
 
-from gcs.link.adapters.base import Autopilot, PreflightError
+from gcs.link.adapters.base import AdapterError, Autopilot, PreflightError
 
 ADAPTER_NAMES = ("px4", "ardupilot", "mavsdk")
 
@@ -22,4 +22,4 @@ def make_adapter(name: str, link, **kw) -> Autopilot:
     raise ValueError(f"expected one of {', '.join(ADAPTER_NAMES)}, got {name!r}")
 
 
-__all__ = ["ADAPTER_NAMES", "Autopilot", "PreflightError", "make_adapter"]
+__all__ = ["ADAPTER_NAMES", "AdapterError", "Autopilot", "PreflightError", "make_adapter"]

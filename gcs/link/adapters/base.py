@@ -26,6 +26,17 @@ class PreflightError(Exception):
         return f"vehicle {self.sysid}: preflight: {self.reason}"
 
 
+class AdapterError(Exception):
+    """An autopilot library refused or failed an action (MAVSDK: its result enum name)."""
+
+    def __init__(self, action: str, result: str) -> None:
+        super().__init__(action, result)
+        self.action, self.result = action, result
+
+    def __str__(self) -> str:
+        return f"{self.action} failed: {self.result}"
+
+
 class Autopilot:
     name = "base"
 
