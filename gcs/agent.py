@@ -27,7 +27,7 @@ import numpy as np
 
 from gcs.clock import Clock
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
-from gcs.link.adapters.base import Autopilot
+from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.camera import CameraDetection
 from gcs.link.commands import CommandRejected
 from gcs.peers.memory import PeerBus, TargetReport
@@ -137,7 +137,7 @@ class Agent:
             rec.error = rec.error or "cancelled"
             raise
         except Exception as e:  # noqa: BLE001 - reported, and the others fly on
-            if isinstance(e, CommandRejected):  # its reason follows the ACK as a STATUSTEXT
+            if isinstance(e, CommandRejected | AdapterError):  # a STATUSTEXT follows the ACK
                 before = self.ap.state.last_text
                 with contextlib.suppress(Exception):
                     await self.ap.link.wait_for("status text", lambda s: s.last_text != before,

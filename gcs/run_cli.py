@@ -26,10 +26,6 @@ def _fly(mission, scene, args, out: Path) -> int:
     from gcs.report import write_report
     from gcs.run import MissionRunner
 
-    for k, v in enumerate(mission.vehicles):
-        if v.autopilot == "mavsdk":
-            raise MissionFileError(mission.path, f"vehicles[{k}].autopilot",
-                                   '"mavsdk" is not available yet; expected "px4" or "ardupilot"')
     if args.sim:
         for k, v in enumerate(mission.vehicles):
             if v.connection is not None and not v.connection.startswith(("udpin:", "udp:",

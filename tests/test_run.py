@@ -174,3 +174,57 @@ sim_params = { VSIM_ARM_DENY = 1 }
     assert v1["error"] is None and v1["phase"] == "done"
     assert v1["landed_at_end"] and not v1["armed_at_end"] and v1["link"]["setpoints_sent"] > 100
     assert "vehicle 2 (ardupilot): failed" in proc.stdout
+
+
+@pytest.fixture(scope="module")
+def mavsdk_demo(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("demo_mavsdk")
+    mission = demo_variant(tmp, {3: "mavsdk"})
+    out = tmp / "out"
+    proc = gcs_run(mission, out)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return out, json.loads((out / "report.json").read_text()), proc
+
+
+def tlog_summary(tlog: Path, sysid: int) -> dict:
+    """Who sent the setpoints, and which camera detection indices arrived."""
+    m = mavutil.mavlink_connection(str(tlog))
+    setpoint_sources, indices, captured = set(), set(), 0
+    while (msg := m.recv_match()) is not None:
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            setpoint_sources.add(msg.get_srcSystem())
+        elif kind == "CAMERA_IMAGE_CAPTURED" and msg.get_srcSystem() == sysid:
+            captured += 1
+            indices.add(msg.image_index)
+    return {"setpoint_sources": setpoint_sources, "indices": indices, "captured": captured}
+
+
+def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
+    from gcs.link.adapters.mavsdk_bridge import MAVSDK_SYSID
+
+    out, r, proc = mavsdk_demo
+    assert r["targets_total"] == 12 and r["targets_found"] == 12
+    assert sorted(f["target"] for f in r["found"]) == list(range(12))
+    runs = {v["id"]: v for v in r["vehicle_runs"]}
+    assert runs[3]["autopilot"] == "mavsdk" and {runs[1]["autopilot"], runs[2]["autopilot"]} \
+        == {"px4"}
+    for v in runs.values():
+        assert v["error"] is None, v
+        assert v["phase"] == "done" and v["landed_at_end"] and not v["armed_at_end"]
+    assert "vehicle 3 (mavsdk): done, landed, disarmed" in proc.stdout
+    # MAVSDK flew it: its setpoints (its own sysid) are in our tlog, at 10 Hz or more
+    link = runs[3]["link"]
+    assert link["adapter"]["from_mavsdk"] > 1000 and link["adapter"]["to_mavsdk"] > 1000
+    summary = tlog_summary(out / "vehicle3.tlog", 3)
+    assert summary["setpoint_sources"] == {MAVSDK_SYSID}
+    t = setpoint_times(out / "vehicle3.tlog")
+    assert link["setpoints_sent"] == len(t)
+    t0 = r["run"]["search_start_tlog_s"]
+    t = t[(t >= t0) & (t <= t0 + runs[3]["search_end_t_s"])]
+    edges = np.arange(t[0], t[-1] - 1.0, 1.0)
+    counts = np.searchsorted(t, edges + 1.0) - np.searchsorted(t, edges)
+    assert len(t) > 1000 and counts.min() >= 10
+    # no detection lost: every camera index below the count arrived and was kept
+    n = link["camera_detections"]
+    assert n > 0 and summary["indices"] == set(range(n))

@@ -47,6 +47,7 @@ def link_stats(agent, link, conn) -> dict:
         "connection": conn.text, "connection_malformed": conn.counters.malformed,
         "connection_datagrams": conn.counters.datagrams,
         "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
+        "adapter": agent.ap.stats(),
     }
 
 

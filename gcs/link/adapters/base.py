@@ -110,6 +110,10 @@ class Autopilot:
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         return str((s or self.state).custom_mode)
 
+    def stats(self) -> dict[str, int]:
+        """Counters of the adapter's own (report.json ``link.adapter``)."""
+        return {}
+
     def home_amsl_m(self) -> float:
         home = self.state.home_wgs84
         return home[2] if home is not None else 0.0

@@ -19,7 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from mavsdk.exceptions import MavsdkError
@@ -177,6 +177,9 @@ class MavsdkAdapter(Autopilot):
             await self._call("disarm", self._action.disarm)
             await self.wait_view("disarmed", lambda v: v.armed is False, 5.0)
         return await self.link.wait_for("disarmed", lambda s: not s.armed and s.on_ground, 5.0)
+
+    def stats(self) -> dict[str, int]:
+        return asdict(self.bridge.counters)
 
     def in_control(self, s: VehicleTelemetry) -> bool:
         v = self.view
