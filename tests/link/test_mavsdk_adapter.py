@@ -7,7 +7,6 @@ import asyncio
 import math
 
 import pytest
-from pymavlink import mavutil
 
 pytest.importorskip("mavsdk")
 
@@ -106,6 +105,8 @@ async def fly(tmp_path) -> dict:
 
 @pytest.mark.integration
 def test_mavsdk_adapter_flies_vehicle_sim_through_our_link_and_the_tlog_has_it(tmp_path):
+    from pymavlink import mavutil
+
     out = asyncio.run(asyncio.wait_for(fly(tmp_path), 90.0))
     assert out["in_control"] and out["mode"] == "OFFBOARD"
     assert not out["armed"] and out["on_ground"] and not out["sim_armed"]
