@@ -26,6 +26,17 @@ class PreflightError(Exception):
         return f"vehicle {self.sysid}: preflight: {self.reason}"
 
 
+class AdapterError(Exception):
+    """An autopilot library refused or failed an action (MAVSDK: its result enum name)."""
+
+    def __init__(self, action: str, result: str) -> None:
+        super().__init__(action, result)
+        self.action, self.result = action, result
+
+    def __str__(self) -> str:
+        return f"{self.action} failed: {self.result}"
+
+
 class Autopilot:
     name = "base"
 
@@ -98,6 +109,10 @@ class Autopilot:
 
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         return str((s or self.state).custom_mode)
+
+    def stats(self) -> dict[str, int]:
+        """Counters of the adapter's own (report.json ``link.adapter``)."""
+        return {}
 
     def home_amsl_m(self) -> float:
         home = self.state.home_wgs84
