@@ -32,7 +32,11 @@ from gcs.link.camera import CameraDetection
 from gcs.link.commands import CommandRejected
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
+from gcs.safety import KeepIn
 from gcs.searcher import PeerState, Searcher
+
+#: search setpoints stay this far inside the map, whose edge autopilots treat as a fence
+KEEP_IN_MARGIN_M = 1.0
 
 log = logging.getLogger("gcs.agent")
 TargetKey = Callable[[CameraDetection, tuple[float, float, float]], int]
@@ -86,6 +90,8 @@ class AgentRecord:
     path_m: float = 0.0
     plan_modes: dict[str, int] = field(default_factory=dict)
     wgs84_path: list[tuple[float, float, float]] = field(default_factory=list)
+    #: search setpoints moved back inside the map (gcs.safety.KeepIn)
+    setpoints_kept_in: int = 0
 
 
 class Agent:
@@ -110,6 +116,7 @@ class Agent:
         self._plan_task: asyncio.Future | None = None
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
+        self._keep_in = KeepIn.of_grid(searcher.belief.grid, KEEP_IN_MARGIN_M)
 
     # ----- the whole flight --------------------------------------------------------
     async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
@@ -239,7 +246,8 @@ class Agent:
             p, v, a = self._setpoint
             self.ap.send_setpoint(p, v, a)
             return None
-        p, v, a = sr.setpoint(t)
+        p, v, a, corrected = self._keep_in.apply(*sr.setpoint(t))
+        self.record.setpoints_kept_in += corrected
         f = self.frame
         pn = f.scene_to_ned(float(p[0]), float(p[1]), f.origin_u_m + cfg.search_alt_m)
         self.ap.send_setpoint(pn, enu_to_ned(v[0], v[1], 0.0), enu_to_ned(a[0], a[1], 0.0))

@@ -81,6 +81,7 @@ def build_report(result) -> dict:
                            for d in rec.detections],
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
+            "setpoints_kept_in": rec.setpoints_kept_in,
             "search_end_t_s": rec.samples[-1][0] if rec.samples else None,
             "link": link_stats(a, link, conn),
         })
