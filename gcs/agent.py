@@ -334,7 +334,10 @@ class Agent:
         """Peer messages stamped before this tick (as in gcs.sim, where what is published
         on one tick arrives on the next: the order agents tick in does not matter)."""
         rec = self.record
-        msgs = self._held + self.bus.drain(self.cfg.vehicle_id)
+        for vid in self.bus.vanished():  # its liveliness ended: the partition absorbs it
+            self.searcher.forget(vid)
+        msgs = [m for m in self._held + self.bus.drain(self.cfg.vehicle_id)
+                if isinstance(m, PeerState | TargetReport)]  # coverage is not sent live yet
         self._held = [m for m in msgs if m.t_s >= t - 1e-9]
         for msg in msgs:
             if msg.t_s >= t - 1e-9:

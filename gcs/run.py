@@ -35,7 +35,7 @@ from gcs.link.tlog import TlogWriter
 from gcs.link.transport import parse_udp
 from gcs.link.vehicle import VehicleLink
 from gcs.mission import Mission, Scene, save_scene
-from gcs.peers import MemoryPeerBus
+from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
 from gcs.searcher import Searcher
@@ -177,8 +177,9 @@ class MissionRunner:
         result = RunResult(mission=m, scene=self.scene, agents=[], links={}, connections={},
                            out_dir=self.out_dir, speedup=self.speedup)
         try:
-            await self._open(result)
-            await self._fly(result)
+            with peer_buses(m, self.clock) as self._buses:
+                await self._open(result)
+                await self._fly(result)
         finally:
             stop_sims(self.procs)
             result.sim_exit_codes = {k: p.returncode for k, p in self.procs.items()}
@@ -204,7 +205,6 @@ class MissionRunner:
         epoch = unix_time_s()
         self._epoch = epoch
         geo = GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2])
-        bus = MemoryPeerBus([v.id for v in m.vehicles])
         key = target_key_for(scene)
         n_targets = len(scene.targets_xy_m) or None
         alt = m.run.search_alt_m(m.search.sensor_side_m)
@@ -229,7 +229,8 @@ class MissionRunner:
                               belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action)
             adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
             result.agents.append(Agent(config=cfg, searcher=make_searcher(m, scene, v.id),
-                                       adapter=adapter, geo=geo, bus=bus, clock=self.clock,
+                                       adapter=adapter, geo=geo, bus=self._buses[v.id],
+                                       clock=self.clock,
                                        target_key=key))
 
     async def _fly(self, result: RunResult) -> None:

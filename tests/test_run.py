@@ -228,3 +228,48 @@ def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
     # no detection lost: every camera index below the count arrived and was kept
     n = link["camera_detections"]
     assert n > 0 and summary["indices"] == set(range(n))
+
+
+def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path):
+    """[network] bus = "zenoh": one Zenoh session per agent on loopback; the seeded
+    emulator drops 30% at the receiving edge; the search still finds every target."""
+    mission = tmp_path / "zenoh.toml"
+    mission.write_text("""
+[mission]
+name = "zenohrun"
+time_budget_s = 600.0
+[scene]
+generator = "blobs"
+seed = 3
+width_m = 40.0
+height_m = 30.0
+n_blobs = 2
+n_targets = 3
+n_starts = 2
+[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+[network]
+bus = "zenoh"
+drop_probability = 0.3
+[[vehicles]]
+id = 1
+start = [10.0, 2.5]
+[[vehicles]]
+id = 2
+start = [30.0, 2.5]
+""")
+    out = tmp_path / "out"
+    proc = gcs_run(mission, out, timeout_s=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    r = json.loads((out / "report.json").read_text())
+    assert r["targets_found"] == r["targets_total"] == 3
+    runs = {v["id"]: v for v in r["vehicle_runs"]}
+    for vid, other in ((1, 2), (2, 1)):
+        bus, sent = runs[vid]["peer_bus"], runs[other]["peer_bus"]["published"]
+        assert runs[vid]["landed_at_end"] and not runs[vid]["armed_at_end"]
+        assert bus["malformed"] == 0 and bus["received"] > 0.9 * sent > 0
+        assert 0.15 * bus["received"] < bus["emulated_lost"] < 0.45 * bus["received"]

@@ -27,6 +27,8 @@ class PeerBus(Protocol):
 
     def drain(self, vehicle_id: int) -> list[Message]: ...
 
+    def vanished(self) -> list[int]: ...
+
 
 class MemoryPeerBus:
     """Every published message is queued for every other subscribed vehicle."""
@@ -42,6 +44,10 @@ class MemoryPeerBus:
         for vid, q in self._queues.items():
             if vid != sender:
                 q.append(msg)
+
+    def vanished(self) -> list[int]:
+        """Nobody vanishes from one process's memory."""
+        return []
 
     def drain(self, vehicle_id: int) -> list[Message]:
         q = self._queues.get(vehicle_id)
