@@ -9,3 +9,55 @@ def test_planner_step_benchmark_runs(tmp_path, capsys):
     text = out.read_text()
     assert "| 60x60 | 3 |" in text
     assert "machine:" in text and "command:" in text
+
+
+_TINY_MISSION = """
+[mission]
+name = "tiny"
+time_budget_s = 600.0
+
+[scene]
+generator = "blobs"
+seed = 3
+width_m = 30.0
+height_m = 24.0
+cell_m = 1.0
+n_blobs = 2
+n_targets = 3
+
+[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+
+[[vehicles]]
+id = 1
+start = [5.0, 2.5]
+
+[[vehicles]]
+id = 2
+start = [15.0, 2.5]
+
+[[vehicles]]
+id = 3
+start = [25.0, 2.5]
+"""
+
+
+def test_lossy_links_benchmark_runs(tmp_path, capsys):
+    from benchmarks import lossy_links
+
+    mission = tmp_path / "tiny.toml"
+    mission.write_text(_TINY_MISSION)
+    out, png = tmp_path / "r.md", tmp_path / "r.png"
+    argv = ["--scenes", str(mission), "--drops", "0,0.5,1", "--latencies", "0,0.2",
+            "--seeds", "1", "--jobs", "1", "--out", str(out), "--plot", str(png)]
+    assert lossy_links.main(argv) == 0
+    text = out.read_text()
+    assert "machine:" in text and "command:" in text
+    rows = [line for line in text.splitlines() if line.startswith("| tiny |")]
+    assert len(rows) == 5  # drop 0 and 0.5 at two latencies, drop 1 once
+    assert "100% loss" in text and "50% drop + 0.2 s" in text
+    assert png.stat().st_size > 0
