@@ -92,9 +92,12 @@ def run_cell(cell: Cell) -> Outcome:
 
 def grid_cells(scenes: Sequence[str], drops: Sequence[float], latencies: Sequence[float],
                seeds: int) -> list[Cell]:
-    """Every (scene, drop, latency, seed); at drop 1 nothing arrives, so one latency."""
+    """Every (scene, drop, latency, seed); at drop 1 nothing arrives, so one latency.
+    The lossless reference (drop 0, latency 0) is always flown, for the ratios."""
     cells = []
     for mission in scenes:
+        if 0.0 not in drops or 0.0 not in latencies:
+            cells.append(Cell(mission=mission, drop_probability=0.0, latency_s=0.0, seed=0))
         for drop in drops:
             lats = latencies[:1] if drop >= 1.0 else latencies
             for lat in lats:
