@@ -273,3 +273,77 @@ start = [30.0, 2.5]
         assert runs[vid]["landed_at_end"] and not runs[vid]["armed_at_end"]
         assert bus["malformed"] == 0 and bus["received"] > 0.9 * sent > 0
         assert 0.15 * bus["received"] < bus["emulated_lost"] < 0.45 * bus["received"]
+
+
+def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
+    """The deployment topology without Docker: a router-mode Zenoh session stands in for
+    zenohd; each vehicle has its own `gcs agent --sim` OS process, a Zenoh client of the
+    router. The agents hear each other only through it and share the found targets."""
+    import socket
+
+    import zenoh
+
+    from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    mission = tmp_path / "clients.toml"
+    mission.write_text(f"""
+[mission]
+name = "clients"
+time_budget_s = 600.0
+[scene]
+generator = "blobs"
+seed = 3
+width_m = 40.0
+height_m = 30.0
+n_blobs = 2
+n_targets = 3
+n_starts = 2
+[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+[network]
+bus = "zenoh"
+[zenoh]
+mode = "client"
+connect = ["{endpoint}"]
+[[vehicles]]
+id = 1
+start = [10.0, 2.5]
+[[vehicles]]
+id = 2
+start = [30.0, 2.5]
+""")
+    router = zenoh.open(zenoh_config(ZenohBusConfig(
+        vehicle_id=0, mission="clients", mode="router", listen=(endpoint,))))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    try:
+        procs = {vid: subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli", "agent", "--mission", str(mission),
+             "--vehicle", str(vid), "--sim", "--speedup", str(SPEEDUP),
+             "--out", str(tmp_path / f"out{vid}")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+            for vid in (1, 2)}
+        results = {vid: p.communicate(timeout=150) for vid, p in procs.items()}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        router.close()
+    found = set()
+    for vid, (out, err) in results.items():
+        assert procs[vid].returncode == 0, out[-2000:] + err[-2000:]
+        r = json.loads((tmp_path / f"out{vid}" / "report.json").read_text())
+        (run,) = r["vehicle_runs"]
+        assert run["landed_at_end"] and not run["armed_at_end"]
+        assert run["peer_bus"]["received"] > 0 and run["peer_bus"]["malformed"] == 0
+        found |= {d["target"] for d in run["detections"]}
+        assert run["end_reason"] == "all targets found", run  # its own and its peer's
+    assert found == {0, 1, 2}
