@@ -40,6 +40,41 @@ def demo_variant(tmp: Path, autopilots: dict[int, str]) -> Path:
     return path
 
 
+def two_vehicle_mission(path: Path, name: str, *, budget_s: float = 600.0, tables: str = "",
+                        vehicle2: str = "") -> Path:
+    """A 40 m x 30 m blobs scene with 3 targets and two vehicles, plus ``tables`` (TOML
+    tables before the vehicles) and ``vehicle2`` (extra keys of vehicle 2)."""
+    path.write_text(f"""
+[mission]
+name = "{name}"
+time_budget_s = {budget_s}
+[scene]
+generator = "blobs"
+seed = 3
+width_m = 40.0
+height_m = 30.0
+n_blobs = 2
+n_targets = 3
+n_starts = 2
+[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+{tables}
+[[vehicles]]
+id = 1
+start = [10.0, 2.5]
+[[vehicles]]
+id = 2
+start = [30.0, 2.5]
+{vehicle2}
+""")
+    return path
+
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("demo")
@@ -135,34 +170,9 @@ def test_geojson_is_valid_wgs84_geojson(demo):
 
 
 def test_a_vehicle_that_refuses_to_arm_is_reported_and_the_others_fly(tmp_path):
-    mission = tmp_path / "refuse.toml"
-    mission.write_text("""
-[mission]
-name = "refuse"
-time_budget_s = 400.0
-[scene]
-generator = "blobs"
-seed = 3
-width_m = 40.0
-height_m = 30.0
-n_blobs = 2
-n_targets = 3
-n_starts = 2
-[search]
-planner = "lookahead"
-lookahead_steps = 5
-vmax_mps = 2.0
-amax_mps2 = 2.0
-sensor_side_m = 5.0
-[[vehicles]]
-id = 1
-start = [10.0, 2.5]
-[[vehicles]]
-id = 2
-start = [30.0, 2.5]
-autopilot = "ardupilot"
-sim_params = { VSIM_ARM_DENY = 1 }
-""")
+    mission = two_vehicle_mission(tmp_path / "refuse.toml", "refuse", budget_s=400.0,
+                                  vehicle2='autopilot = "ardupilot"\n'
+                                           'sim_params = { VSIM_ARM_DENY = 1 }\n')
     out = tmp_path / "out"
     proc = gcs_run(mission, out, speedup=10, timeout_s=120)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -233,35 +243,8 @@ def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
 def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path):
     """[network] bus = "zenoh": one Zenoh session per agent on loopback; the seeded
     emulator drops 30% at the receiving edge; the search still finds every target."""
-    mission = tmp_path / "zenoh.toml"
-    mission.write_text("""
-[mission]
-name = "zenohrun"
-time_budget_s = 600.0
-[scene]
-generator = "blobs"
-seed = 3
-width_m = 40.0
-height_m = 30.0
-n_blobs = 2
-n_targets = 3
-n_starts = 2
-[search]
-planner = "lookahead"
-lookahead_steps = 5
-vmax_mps = 2.0
-amax_mps2 = 2.0
-sensor_side_m = 5.0
-[network]
-bus = "zenoh"
-drop_probability = 0.3
-[[vehicles]]
-id = 1
-start = [10.0, 2.5]
-[[vehicles]]
-id = 2
-start = [30.0, 2.5]
-""")
+    mission = two_vehicle_mission(tmp_path / "zenoh.toml", "zenohrun",
+                                  tables='[network]\nbus = "zenoh"\ndrop_probability = 0.3\n')
     out = tmp_path / "out"
     proc = gcs_run(mission, out, timeout_s=120)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -289,37 +272,9 @@ def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     endpoint = f"tcp/127.0.0.1:{port}"
-    mission = tmp_path / "clients.toml"
-    mission.write_text(f"""
-[mission]
-name = "clients"
-time_budget_s = 600.0
-[scene]
-generator = "blobs"
-seed = 3
-width_m = 40.0
-height_m = 30.0
-n_blobs = 2
-n_targets = 3
-n_starts = 2
-[search]
-planner = "lookahead"
-lookahead_steps = 5
-vmax_mps = 2.0
-amax_mps2 = 2.0
-sensor_side_m = 5.0
-[network]
-bus = "zenoh"
-[zenoh]
-mode = "client"
-connect = ["{endpoint}"]
-[[vehicles]]
-id = 1
-start = [10.0, 2.5]
-[[vehicles]]
-id = 2
-start = [30.0, 2.5]
-""")
+    mission = two_vehicle_mission(
+        tmp_path / "clients.toml", "clients",
+        tables=f'[network]\nbus = "zenoh"\n[zenoh]\nmode = "client"\nconnect = ["{endpoint}"]\n')
     router = zenoh.open(zenoh_config(ZenohBusConfig(
         vehicle_id=0, mission="clients", mode="router", listen=(endpoint,))))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
