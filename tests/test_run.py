@@ -302,3 +302,40 @@ def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
         found |= {d["target"] for d in run["detections"]}
         assert run["end_reason"] == "all targets found", run  # its own and its peer's
     assert found == {0, 1, 2}
+
+
+def test_ctrl_c_brings_every_vehicle_home_and_stops_the_simulators(tmp_path):
+    """SIGINT mid-search: every vehicle returns, lands and disarms, the report is still
+    written, the exit code says the operator aborted (130), and no vehicle-sim is left."""
+    import signal
+
+    mission = two_vehicle_mission(tmp_path / "abort.toml", "abort", budget_s=3000.0)
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim", "--speedup",
+         str(SPEEDUP), "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+    lines = []
+    try:
+        for line in proc.stdout:  # the plain line log (not a TTY)
+            lines.append(line)
+            if " search " in line and "found 0/" in line:
+                break
+        sims = subprocess.run(["pgrep", "-f", f"vehicle_sim.*{out}"], capture_output=True,
+                              text=True).stdout.split()
+        assert len(sims) == 2  # the pattern below sees the simulators while they run
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = "".join(lines) + rest
+    assert proc.returncode == 130, log[-2000:]
+    r = json.loads((out / "report.json").read_text())
+    for run in r["vehicle_runs"]:
+        assert run["end_reason"] == "aborted by the operator", run
+        assert run["landed_at_end"] and not run["armed_at_end"]
+    ps = subprocess.run(["pgrep", "-f", f"vehicle_sim.*{out}"], capture_output=True, text=True)
+    assert ps.stdout.strip() == ""
