@@ -98,12 +98,16 @@ def sim_connect_string(ground: str, bound_port: int) -> str:
     return f"udpin:{spec.host}:{spec.port}"
 
 
-def make_searcher(mission: Mission, scene: Scene, vehicle_id: int) -> Searcher:
+def make_searcher(mission: Mission, scene: Scene, vehicle_id: int,
+                  fleet_mission: Mission | None = None) -> Searcher:
+    """The vehicle's Searcher; the planner knows the whole fleet of ``fleet_mission``
+    (default ``mission``): ids and start points, which rank the endgame's work bands."""
     settings = mission.search
+    everyone = (fleet_mission or mission).vehicles
     prior = np.asarray(scene.prior, dtype=np.float64)
     prior = prior / prior.sum()
-    fleet = tuple(sorted(v.id for v in mission.vehicles))
-    starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in mission.vehicles}
+    fleet = tuple(sorted(v.id for v in everyone))
+    starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in everyone}
     ctx = PlannerContext(grid=scene.grid, settings=settings, vehicle_id=vehicle_id, prior=prior,
                          fleet=fleet, starts_xy_m=starts)
     return Searcher(vehicle_id=vehicle_id, grid=scene.grid, prior=prior,
@@ -144,8 +148,10 @@ def stop_sims(procs: dict[int, subprocess.Popen], timeout_s: float = SIM_STOP_TI
 class MissionRunner:
     def __init__(self, mission: Mission, scene: Scene, *, out_dir: Path, sim: bool,
                  speedup: float = 1.0, clock: Clock | None = None, progress=None,
-                 gcs_sysid: int = 255) -> None:
+                 gcs_sysid: int = 255, fleet_mission: Mission | None = None) -> None:
         self.mission, self.scene, self.out_dir = mission, scene, out_dir
+        #: the whole mission when this runner flies only some of its vehicles (gcs agent)
+        self.fleet_mission = fleet_mission
         self.sim, self.speedup = sim, speedup
         self.clock = clock or (ScaledClock(speedup) if speedup != 1 else WallClock())
         self.progress = progress
@@ -228,7 +234,8 @@ class MissionRunner:
                               n_targets=n_targets, setpoint_hz=m.run.setpoint_hz,
                               belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action)
             adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
-            result.agents.append(Agent(config=cfg, searcher=make_searcher(m, scene, v.id),
+            result.agents.append(Agent(config=cfg, searcher=make_searcher(m, scene, v.id,
+                                                               self.fleet_mission),
                                        adapter=adapter, geo=geo, bus=self._buses[v.id],
                                        clock=self.clock,
                                        target_key=key))

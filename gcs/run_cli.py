@@ -21,7 +21,7 @@ def _check(args: argparse.Namespace) -> None:
         raise RunUsageError("--speedup: only with --sim (real vehicles fly in real time)")
 
 
-def _fly(mission, scene, args, out: Path) -> int:
+def _fly(mission, scene, args, out: Path, fleet_mission=None) -> int:
     from gcs.live import LiveStatus
     from gcs.report import write_report
     from gcs.run import MissionRunner
@@ -33,7 +33,7 @@ def _fly(mission, scene, args, out: Path) -> int:
                 raise MissionFileError(mission.path, f"vehicles[{k}].connection",
                                        "--sim needs a UDP connection (udpin: or udpout:)")
     runner = MissionRunner(mission, scene, out_dir=out, sim=args.sim, speedup=args.speedup,
-                           progress=LiveStatus())
+                           progress=LiveStatus(), fleet_mission=fleet_mission)
     result = asyncio.run(runner.run())
     summary = write_report(result)
     print(summary)
@@ -58,7 +58,7 @@ def agent_command(args: argparse.Namespace) -> int:
         ids = ", ".join(str(v.id) for v in mission.vehicles)
         raise RunUsageError(f"--vehicle: expected one of the mission's ids ({ids}), "
                             f"got {args.vehicle}")
-    mission = replace(mission, vehicles=tuple(chosen))
+    whole, mission = mission, replace(mission, vehicles=tuple(chosen))
     scene = load_mission_scene(mission)
     out = args.out or Path("out") / f"{mission.name}-{args.vehicle}"
-    return _fly(mission, scene, args, out)
+    return _fly(mission, scene, args, out, fleet_mission=whole)
