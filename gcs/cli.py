@@ -22,6 +22,7 @@ from gcs.mission import (
     load_mission_scene,
     scene_cli,
 )
+from gcs.monitor_cli import MonitorUsageError
 from gcs.planner.registry import planner_names
 from gcs.progress import ProgressBar
 from gcs.run_cli import RunUsageError
@@ -40,7 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (MissionFileError, SceneFileError, GeneratorParamError, UsageError,
-            RunUsageError) as exc:
+            RunUsageError, MonitorUsageError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
@@ -86,8 +87,21 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--speedup", type=float, default=1.0, help="with --sim: speedup")
     g.add_argument("--out", type=Path, help="report folder (default out/<mission>-<id>)")
     g.set_defaults(func=cmd_agent)
+    m = sub.add_parser("monitor", help="follow a running mission over Zenoh (listen only)")
+    m.add_argument("mission", type=Path, help="mission file (TOML)")
+    m.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="a Zenoh endpoint to connect to (repeatable; default: from [zenoh])")
+    m.add_argument("--mode", choices=["client", "peer"], help="Zenoh mode (default client)")
+    m.add_argument("--duration", type=float, help="stop after this many seconds")
+    m.set_defaults(func=cmd_monitor)
     scene_cli.add_parser(sub)
     return p
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    from gcs.monitor_cli import monitor_command
+
+    return monitor_command(args)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
