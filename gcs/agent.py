@@ -30,6 +30,7 @@ from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.camera import CameraDetection
 from gcs.link.commands import CommandRejected
+from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
 from gcs.safety import KeepIn
@@ -92,11 +93,14 @@ class AgentRecord:
     wgs84_path: list[tuple[float, float, float]] = field(default_factory=list)
     #: search setpoints moved back inside the map (gcs.safety.KeepIn)
     setpoints_kept_in: int = 0
+    #: peers' coverage summaries merged into the belief (gcs.peers.crdt)
+    coverage_merged: int = 0
 
 
 class Agent:
     def __init__(self, *, config: AgentConfig, searcher: Searcher, adapter: Autopilot,
-                 geo: GeoOrigin, bus: PeerBus, clock: Clock, target_key: TargetKey) -> None:
+                 geo: GeoOrigin, bus: PeerBus, clock: Clock, target_key: TargetKey,
+                 coverage: CoverageSync | None = None) -> None:
         self.cfg = config
         self.searcher = searcher
         self.ap = adapter
@@ -117,6 +121,8 @@ class Agent:
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
         self._keep_in = KeepIn.of_grid(searcher.belief.grid, KEEP_IN_MARGIN_M)
+        #: the coverage/detection CRDT shared with the peers (missions with [network])
+        self.coverage = coverage
 
     # ----- the whole flight --------------------------------------------------------
     async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
@@ -336,16 +342,23 @@ class Agent:
         rec = self.record
         for vid in self.bus.vanished():  # its liveliness ended: the partition absorbs it
             self.searcher.forget(vid)
-        msgs = [m for m in self._held + self.bus.drain(self.cfg.vehicle_id)
-                if isinstance(m, PeerState | TargetReport)]  # coverage is not sent live yet
+        msgs = self._held + self.bus.drain(self.cfg.vehicle_id)
         self._held = [m for m in msgs if m.t_s >= t - 1e-9]
         for msg in msgs:
             if msg.t_s >= t - 1e-9:
                 continue
             if isinstance(msg, TargetReport):
                 rec.team_found.add(msg.key)
-            else:
+            elif isinstance(msg, PeerState):
                 self.searcher.hear(msg)
+            elif isinstance(msg, CoverageSummary) and self.coverage is not None:
+                self.coverage.incoming(msg, self.searcher.belief)  # the planner is idle here
+                rec.coverage_merged += 1
+                rec.team_found.update(self.coverage.replica.found)
+        if self.coverage is not None:
+            summary = self.coverage.outgoing(t, self.searcher.belief)
+            if summary is not None:
+                self.bus.publish(summary)
 
     def _detections(self, t: float) -> None:
         q = self.ap.link.detections
@@ -358,6 +371,8 @@ class Agent:
                 rec.duplicates_dropped += 1
                 continue
             rec.team_found.add(key)
+            if self.coverage is not None:
+                self.coverage.record_found(key, t)
             rec.detections.append(OwnDetection(key=key, t_s=t, path_length_m=rec.path_m, x_m=x,
                                                y_m=y, lat_deg=det.lat_deg, lon_deg=det.lon_deg,
                                                label=det.label))

@@ -35,6 +35,7 @@ from gcs.link.tlog import TlogWriter
 from gcs.link.transport import parse_udp
 from gcs.link.vehicle import VehicleLink
 from gcs.mission import Mission, Scene, save_scene
+from gcs.peers.crdt import CoverageSync
 from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
@@ -234,11 +235,14 @@ class MissionRunner:
                               n_targets=n_targets, setpoint_hz=m.run.setpoint_hz,
                               belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action)
             adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
-            result.agents.append(Agent(config=cfg, searcher=make_searcher(m, scene, v.id,
-                                                               self.fleet_mission),
-                                       adapter=adapter, geo=geo, bus=self._buses[v.id],
-                                       clock=self.clock,
-                                       target_key=key))
+            searcher = make_searcher(m, scene, v.id, self.fleet_mission)
+            coverage = None if m.network is None else CoverageSync(
+                vehicle_id=v.id, base=searcher.belief.values,
+                coverage_period_s=m.network.coverage_period_s,
+                snapshot_period_s=m.network.snapshot_period_s)
+            result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
+                                       bus=self._buses[v.id], clock=self.clock,
+                                       target_key=key, coverage=coverage))
 
     async def _fly(self, result: RunResult) -> None:
         agents = result.agents

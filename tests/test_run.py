@@ -242,7 +242,8 @@ def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
 
 def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path):
     """[network] bus = "zenoh": one Zenoh session per agent on loopback; the seeded
-    emulator drops 30% at the receiving edge; the search still finds every target."""
+    emulator drops 30% at the receiving edge; coverage summaries still get through and
+    are merged, and the search still finds every target."""
     mission = two_vehicle_mission(tmp_path / "zenoh.toml", "zenohrun",
                                   tables='[network]\nbus = "zenoh"\ndrop_probability = 0.3\n')
     out = tmp_path / "out"
@@ -256,6 +257,7 @@ def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path)
         assert runs[vid]["landed_at_end"] and not runs[vid]["armed_at_end"]
         assert bus["malformed"] == 0 and bus["received"] > 0.9 * sent > 0
         assert 0.15 * bus["received"] < bus["emulated_lost"] < 0.45 * bus["received"]
+        assert runs[vid]["coverage_merged"] > 0  # covered ground is shared live (the CRDT)
 
 
 def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):

@@ -82,6 +82,7 @@ def build_report(result) -> dict:
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
             "setpoints_kept_in": rec.setpoints_kept_in,
+            "coverage_merged": rec.coverage_merged,
             # the Zenoh bus counts what it received, dropped as malformed or emulated away
             "peer_bus": vars(a.bus.stats).copy() if hasattr(a.bus, "stats") else None,
             "search_end_t_s": rec.samples[-1][0] if rec.samples else None,
