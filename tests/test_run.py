@@ -301,6 +301,7 @@ def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
         (run,) = r["vehicle_runs"]
         assert run["landed_at_end"] and not run["armed_at_end"]
         assert run["peer_bus"]["received"] > 0 and run["peer_bus"]["malformed"] == 0
+        assert run["coverage_merged"] > 0  # covered ground crosses the router too
         found |= {d["target"] for d in run["detections"]}
         assert run["end_reason"] == "all targets found", run  # its own and its peer's
     assert found == {0, 1, 2}
