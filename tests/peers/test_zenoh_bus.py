@@ -179,3 +179,30 @@ def test_in_process_bus_drains_on_the_injected_clock():
         got = bus_b.drain(2)
         assert got and all(m.id == 1 for m in got)
         assert bus_a.drain(1) == []  # own messages never come back
+
+
+def test_a_zenoh_json5_config_file_passes_through(tmp_path):
+    """Settings only in the mission's zenoh JSON5 file (here: the listen endpoint, the
+    kind of file that carries TLS or user/password settings) reach the session: a
+    second bus that connects to that endpoint hears the first."""
+    import numpy as np
+
+    from gcs.searcher import PeerState
+
+    (port,) = _ports(1)
+    conf = tmp_path / "zenoh.json5"
+    conf.write_text('{\n  // only in this file\n  mode: "peer",\n'
+                    f'  listen: {{ endpoints: ["{_ep(port)}"] }},\n'
+                    '  scouting: { multicast: { enabled: false } },\n}\n')
+    clock = ManualClock()
+    a = ZenohBusConfig(vehicle_id=1, mission="itest", config_file=conf)
+    b = ZenohBusConfig(vehicle_id=2, mission="itest", connect=(_ep(port),))
+    with ZenohPeerBus(a, clock) as bus_a, ZenohPeerBus(b, clock) as bus_b:
+        for k in range(200):
+            bus_a.publish(PeerState(id=1, t_s=0.0, seq=k + 1, p_xy_m=np.zeros(2),
+                                    v_xy_mps=np.zeros(2)))
+            if bus_b.stats.received:
+                break
+            subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
+        assert bus_b.stats.received > 0
+        assert all(m.id == 1 for m in bus_b.drain(2))
