@@ -186,14 +186,11 @@ class MonitorSession:
         return self
 
     def close(self) -> None:
+        from gcs.peers.zenoh_bus import close_session
+
         session, self._session = self._session, None
-        if session is None:
-            return
-        for e in reversed(self._entities):
-            with contextlib.suppress(Exception):
-                e.undeclare()
-        self._entities = []
-        session.close()
+        entities, self._entities = self._entities, []
+        close_session(session, entities)
 
     def feed(self, key: str, data: bytes) -> None:
         """One sample's key and payload (also the unit-test entry point)."""

@@ -82,6 +82,18 @@ def zenoh_config(cfg: ZenohBusConfig) -> zenoh.Config:
     return conf
 
 
+def close_session(session: zenoh.Session | None, entities) -> None:
+    """Undeclare ``entities`` (subscribers, tokens, publishers; last declared first) and
+    close ``session``. An open session with callback subscribers hangs interpreter exit,
+    so every owner of a session ends it through here."""
+    if session is None:
+        return
+    for e in reversed(list(entities)):
+        with contextlib.suppress(zenoh.ZError):
+            e.undeclare()
+    session.close()
+
+
 class ZenohPeerBus:
     """``publish(msg)`` / ``drain(vehicle_id)`` over Zenoh, plus presence."""
 
@@ -121,16 +133,9 @@ class ZenohPeerBus:
     def close(self) -> None:
         """Undeclare everything and close the session (idempotent)."""
         session, self._session = self._session, None
-        if session is None:
-            return
-        for e in reversed(self._entities):
-            with contextlib.suppress(zenoh.ZError):
-                e.undeclare()
-        for p in self._publishers.values():
-            with contextlib.suppress(zenoh.ZError):
-                p.undeclare()
+        entities = [*self._publishers.values(), *self._entities]
         self._entities, self._publishers = [], {}
-        session.close()
+        close_session(session, entities)
 
     def __enter__(self) -> ZenohPeerBus:
         return self.open() if self._session is None else self
