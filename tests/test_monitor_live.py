@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import json
-import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 
 import pytest
 
-from tests.test_run import ROOT, gcs_run, two_vehicle_mission
+from tests.test_run import (
+    ROOT,
+    child_env,
+    client_tables,
+    gcs_run,
+    two_vehicle_mission,
+    zenoh_router,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -21,36 +26,22 @@ def test_monitor_in_its_own_process_sees_both_vehicles_and_every_target(tmp_path
     """A router-mode session stands in for zenohd; the run's agents and the monitor are
     its clients. The monitor prints both vehicles and all 3 targets, and exits 0 on
     SIGINT."""
-    import zenoh
-
-    from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
-    mission = two_vehicle_mission(
-        tmp_path / "mon.toml", "monitored",
-        tables=f'[network]\nbus = "zenoh"\n[zenoh]\nmode = "client"\nconnect = ["{endpoint}"]\n')
-    router = zenoh.open(zenoh_config(ZenohBusConfig(
-        vehicle_id=0, mission="monitored", mode="router", listen=(endpoint,))))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    mon = None
-    try:
+    with zenoh_router("monitored") as endpoint:
+        mission = two_vehicle_mission(tmp_path / "mon.toml", "monitored",
+                                      tables=client_tables(endpoint))
         mon = subprocess.Popen([sys.executable, "-m", "gcs.cli", "monitor", str(mission),
                                 "--connect", endpoint, "--duration", "170"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=env, cwd=ROOT)
-        out = tmp_path / "out"
-        proc = gcs_run(mission, out, timeout_s=150)
-        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-        mon.send_signal(signal.SIGINT)
-        stdout, stderr = mon.communicate(timeout=20)
-    finally:
-        if mon is not None and mon.poll() is None:
-            mon.kill()
-        router.close()
+                               env=child_env(), cwd=ROOT)
+        try:
+            out = tmp_path / "out"
+            proc = gcs_run(mission, out, timeout_s=150)
+            assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+            mon.send_signal(signal.SIGINT)
+            stdout, stderr = mon.communicate(timeout=20)
+        finally:
+            if mon.poll() is None:
+                mon.kill()
     assert mon.returncode == 0, stderr[-2000:]
     lines = stdout.splitlines()
     assert len(lines) > 5, stdout
@@ -72,6 +63,6 @@ def test_monitor_with_no_endpoints_is_a_one_line_error(tmp_path):
                                   tables='[network]\nbus = "zenoh"\n')
     proc = subprocess.run([sys.executable, "-m", "gcs.cli", "monitor", str(mission)],
                           capture_output=True, text=True, timeout=30, cwd=ROOT,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          env=child_env())
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "--connect" in proc.stderr

@@ -3,10 +3,13 @@ processes and sockets on 127.0.0.1 (integration)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import socket
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +26,42 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEEDUP = 10
 
 
-def gcs_run(mission: Path, out: Path, speedup: float = SPEEDUP, timeout_s: float = 150):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+def child_env() -> dict[str, str]:
+    """The environment for a gcs child process: this checkout first on PYTHONPATH."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+
+
+@contextlib.contextmanager
+def zenoh_router(mission_name: str) -> Iterator[str]:
+    """A router-mode Zenoh session on a free loopback port, standing in for zenohd;
+    yields its endpoint and closes it afterwards."""
+    import zenoh
+
+    from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router = zenoh.open(zenoh_config(ZenohBusConfig(
+        vehicle_id=0, mission=mission_name, mode="router", listen=(endpoint,))))
+    try:
+        yield endpoint
+    finally:
+        router.close()
+
+
+def client_tables(endpoint: str) -> str:
+    """[network] and [zenoh] tables making every agent a Zenoh client of ``endpoint``."""
+    return f'[network]\nbus = "zenoh"\n[zenoh]\nmode = "client"\nconnect = ["{endpoint}"]\n'
+
+
+def gcs_run(mission: Path, out: Path, speedup: float = SPEEDUP, timeout_s: float = 150):
     return subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim",
                            "--speedup", str(speedup), "--out", str(out)],
-                          capture_output=True, text=True, timeout=timeout_s, env=env, cwd=ROOT)
+                          capture_output=True, text=True, timeout=timeout_s, env=child_env(),
+                          cwd=ROOT)
 
 
 def demo_variant(tmp: Path, autopilots: dict[int, str]) -> Path:
@@ -264,36 +297,22 @@ def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
     """The deployment topology without Docker: a router-mode Zenoh session stands in for
     zenohd; each vehicle has its own `gcs agent --sim` OS process, a Zenoh client of the
     router. The agents hear each other only through it and share the found targets."""
-    import socket
-
-    import zenoh
-
-    from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
-    mission = two_vehicle_mission(
-        tmp_path / "clients.toml", "clients",
-        tables=f'[network]\nbus = "zenoh"\n[zenoh]\nmode = "client"\nconnect = ["{endpoint}"]\n')
-    router = zenoh.open(zenoh_config(ZenohBusConfig(
-        vehicle_id=0, mission="clients", mode="router", listen=(endpoint,))))
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    try:
+    with zenoh_router("clients") as endpoint:
+        mission = two_vehicle_mission(tmp_path / "clients.toml", "clients",
+                                      tables=client_tables(endpoint))
         procs = {vid: subprocess.Popen(
             [sys.executable, "-m", "gcs.cli", "agent", "--mission", str(mission),
              "--vehicle", str(vid), "--sim", "--speedup", str(SPEEDUP),
              "--out", str(tmp_path / f"out{vid}")],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(),
+            cwd=ROOT)
             for vid in (1, 2)}
-        results = {vid: p.communicate(timeout=150) for vid, p in procs.items()}
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-        router.close()
+        try:
+            results = {vid: p.communicate(timeout=150) for vid, p in procs.items()}
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
     found = set()
     for vid, (out, err) in results.items():
         assert procs[vid].returncode == 0, out[-2000:] + err[-2000:]
@@ -314,12 +333,11 @@ def test_ctrl_c_brings_every_vehicle_home_and_stops_the_simulators(tmp_path):
 
     mission = two_vehicle_mission(tmp_path / "abort.toml", "abort", budget_s=3000.0)
     out = tmp_path / "out"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim", "--speedup",
          str(SPEEDUP), "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env(),
+        cwd=ROOT)
     lines = []
     try:
         for line in proc.stdout:  # the plain line log (not a TTY)
