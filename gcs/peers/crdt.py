@@ -92,12 +92,6 @@ class Coverage:
         return bool(np.array_equal(self.values, other.values)) and self.found == other.found
 
 
-def lower_belief(belief: Belief, cells: np.ndarray, values: np.ndarray) -> float:
-    """Lower ``belief`` to ``values`` at ``cells`` where it is higher (:meth:`Belief.lower`);
-    returns the mass removed."""
-    return belief.lower(cells, values)
-
-
 class CoverageSync:
     """One vehicle's replica, what it has announced, and when it publishes next."""
 
@@ -154,4 +148,4 @@ class CoverageSync:
         self.replica.merge(s)
         # what a peer told us is not ours to repeat in deltas (snapshots relay it)
         np.minimum.at(self._sent, s.cells, s.values)
-        return lower_belief(belief, s.cells, self.replica.values[s.cells])
+        return belief.lower(s.cells, self.replica.values[s.cells])

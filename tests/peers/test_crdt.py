@@ -8,7 +8,7 @@ import random
 import numpy as np
 import pytest
 
-from gcs.peers.crdt import Coverage, CoverageSummary, CoverageSync, Detected, lower_belief
+from gcs.peers.crdt import Coverage, CoverageSummary, CoverageSync, Detected
 from gcs.planner.belief import Belief
 from gcs.planner.grid import Grid
 
@@ -124,14 +124,14 @@ def test_found_is_counted_once_whatever_arrives():
     assert not sync.record_found(3, 9.0)
 
 
-def test_lower_belief_keeps_totals_and_dirty_rectangles():
+def test_belief_lower_keeps_totals_and_dirty_rectangles():
     grid, prior = _grid_belief()
     b = Belief(grid, prior)
     b.take_dirty()
     cells = np.array([0, 31, 65])
-    removed = lower_belief(b, cells, np.zeros(3))
+    removed = b.lower(cells, np.zeros(3))
     assert removed > 0 and abs(b.remaining - (1 - removed)) < 1e-12
     assert abs(b.mass() - b.remaining) < 1e-12
     (rect,) = b.take_dirty()
     assert rect == (0, 3, 0, 6)
-    assert lower_belief(b, cells, np.zeros(3)) == 0.0  # idempotent
+    assert b.lower(cells, np.zeros(3)) == 0.0  # idempotent
