@@ -86,6 +86,8 @@ class AgentRecord:
     samples: list[tuple[float, float, float]] = field(default_factory=list)
     detections: list[OwnDetection] = field(default_factory=list)
     team_found: set[int] = field(default_factory=set)
+    #: targets peers found, heard over the bus: key -> (t_s, vehicle) of the first report
+    peer_found: dict[int, tuple[float, int]] = field(default_factory=dict)
     duplicates_dropped: int = 0
     idle_since_s: float | None = None
     path_m: float = 0.0
@@ -349,16 +351,26 @@ class Agent:
                 continue
             if isinstance(msg, TargetReport):
                 rec.team_found.add(msg.key)
+                self._heard_found(msg.key, msg.t_s, msg.vehicle)
             elif isinstance(msg, PeerState):
                 self.searcher.hear(msg)
             elif isinstance(msg, CoverageSummary) and self.coverage is not None:
                 self.coverage.incoming(msg, self.searcher.belief)  # the planner is idle here
                 rec.coverage_merged += 1
                 rec.team_found.update(self.coverage.replica.found)
+                for d in self.coverage.replica.found.values():
+                    self._heard_found(d.key, d.t_s, d.vehicle)
         if self.coverage is not None:
             summary = self.coverage.outgoing(t, self.searcher.belief)
             if summary is not None:
                 self.bus.publish(summary)
+
+    def _heard_found(self, key: int, t_s: float, vehicle: int) -> None:
+        if vehicle == self.cfg.vehicle_id:
+            return
+        seen = self.record.peer_found.get(key)
+        if seen is None or (t_s, vehicle) < seen:
+            self.record.peer_found[key] = (t_s, vehicle)
 
     def _detections(self, t: float) -> None:
         q = self.ap.link.detections

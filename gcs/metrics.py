@@ -13,7 +13,10 @@
 were. A vehicle's ``path_length_m`` is the distance it flew until then, and its
 ``finish_time_s`` is then too, or earlier if it ran out of belief to search.
 ``path_at_found_share_m`` is the distance all vehicles had flown together when
-50%, 80% and 100% of the targets were found. ``planner_step_ms`` is the only
+50%, 80% and 100% of the targets were found. In the report of a ``gcs agent``
+process, which flies part of the team, ``found`` also holds the targets its peers
+reported over the bus (``path_length_m`` is then ``null``: not known here), so
+``targets_found`` and ``working_time_s`` are the team's. ``planner_step_ms`` is the only
 wall-clock measurement; it is ``null`` when
 timing is off, and every other field is reproducible bit for bit.
 """

@@ -293,37 +293,58 @@ def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path)
         assert runs[vid]["coverage_merged"] > 0  # covered ground is shared live (the CRDT)
 
 
-def test_agents_as_separate_processes_in_client_mode_through_a_router(tmp_path):
+# three agent and three vehicle-sim processes share the 2 cores: at speedup 10 a
+# scheduling stall of 0.1 s wall is the 1 s setpoint loss that trips PX4's offboard
+# failsafe, so the demo flies at 5 (about 95 s wall)
+CLIENTS_SPEEDUP = 5
+
+
+def test_demo_flies_with_every_agent_a_separate_process_in_client_mode_of_a_router(tmp_path):
     """The deployment topology without Docker: a router-mode Zenoh session stands in for
-    zenohd; each vehicle has its own `gcs agent --sim` OS process, a Zenoh client of the
-    router. The agents hear each other only through it and share the found targets."""
-    with zenoh_router("clients") as endpoint:
-        mission = two_vehicle_mission(tmp_path / "clients.toml", "clients",
-                                      tables=client_tables(endpoint))
+    zenohd; each of the demo's three vehicles has its own `gcs agent --sim` OS process, a
+    Zenoh client of the router. The agents hear each other only through it: they share
+    covered ground and found targets, and each report counts the team's targets."""
+    with zenoh_router("democlients") as endpoint:
+        mission = tmp_path / "demo.toml"
+        mission.write_text((ROOT / "missions" / "demo.toml").read_text() + "\n"
+                           + client_tables(endpoint))
+        vids = [v.id for v in load_mission(mission).vehicles]
         procs = {vid: subprocess.Popen(
             [sys.executable, "-m", "gcs.cli", "agent", "--mission", str(mission),
-             "--vehicle", str(vid), "--sim", "--speedup", str(SPEEDUP),
+             "--vehicle", str(vid), "--sim", "--speedup", str(CLIENTS_SPEEDUP),
              "--out", str(tmp_path / f"out{vid}")],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env(),
             cwd=ROOT)
-            for vid in (1, 2)}
+            for vid in vids}
         try:
-            results = {vid: p.communicate(timeout=150) for vid, p in procs.items()}
+            results = {vid: p.communicate(timeout=300) for vid, p in procs.items()}
         finally:
             for p in procs.values():
                 if p.poll() is None:
                     p.kill()
-    found = set()
+    own: dict[int, set[int]] = {}
+    reports = {}
     for vid, (out, err) in results.items():
         assert procs[vid].returncode == 0, out[-2000:] + err[-2000:]
-        r = json.loads((tmp_path / f"out{vid}" / "report.json").read_text())
+        r = reports[vid] = json.loads((tmp_path / f"out{vid}" / "report.json").read_text())
         (run,) = r["vehicle_runs"]
         assert run["landed_at_end"] and not run["armed_at_end"]
         assert run["peer_bus"]["received"] > 0 and run["peer_bus"]["malformed"] == 0
         assert run["coverage_merged"] > 0  # covered ground crosses the router too
-        found |= {d["target"] for d in run["detections"]}
-        assert run["end_reason"] == "all targets found", run  # its own and its peer's
-    assert found == {0, 1, 2}
+        assert run["end_reason"] == "all targets found", run  # its own and its peers'
+        own[vid] = {d["target"] for d in run["detections"]}
+    n = reports[vids[0]]["targets_total"]
+    assert set().union(*own.values()) == set(range(n))
+    budget = load_mission(mission).time_budget_s
+    for vid, r in reports.items():
+        # the team's count: its own detections plus the ones heard from its peers
+        assert r["targets_found"] == n and r["working_time_s"] < budget / 2
+        heard = [f for f in r["found"] if f["vehicle"] != vid]
+        assert {f["target"] for f in heard} == set(range(n)) - own[vid]
+        assert all(f["path_length_m"] is None for f in heard)
+        assert f"{len(heard)} of them heard from peers" in results[vid][0]
+        assert (tmp_path / f"out{vid}" / "report.md").read_text().count("heard from") == \
+            len(heard)
 
 
 def test_ctrl_c_brings_every_vehicle_home_and_stops_the_simulators(tmp_path):

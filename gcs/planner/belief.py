@@ -95,12 +95,13 @@ class Belief:
 
 @dataclass(frozen=True, kw_only=True)
 class Detection:
-    """One target found: which, by whom, when, and how far that vehicle had flown."""
+    """One target found: which, by whom, when, and how far that vehicle had flown
+    (``None`` for a peer's detection heard over the bus: its path is not known here)."""
 
     target: int
     vehicle: int
     t_s: float
-    path_length_m: float
+    path_length_m: float | None
 
 
 @dataclass
@@ -110,7 +111,8 @@ class FoundTargets:
     detections: list[Detection] = field(default_factory=list)
     _seen: set[int] = field(default_factory=set)
 
-    def record(self, target: int, vehicle: int, t_s: float, path_length_m: float) -> bool:
+    def record(self, target: int, vehicle: int, t_s: float,
+               path_length_m: float | None) -> bool:
         """Record a detection; returns False (and records nothing) if already found."""
         if target in self._seen:
             return False

@@ -16,11 +16,18 @@ from gcs.planner.belief import FoundTargets
 
 
 def mission_found(agents) -> FoundTargets:
-    """The team's found list: every vehicle's detections in time order, each target once."""
+    """The team's found list: every vehicle's detections in time order, each target once.
+    A ``gcs agent`` process flies only some of the team: the targets its vehicles heard
+    their peers report over the bus count too (with no path length: not known here)."""
     found = FoundTargets()
-    rows = sorted((d.t_s, a.cfg.vehicle_id, d) for a in agents for d in a.record.detections)
-    for t, vid, d in rows:
-        found.record(d.key, vid, t, d.path_length_m)
+    ours = {a.cfg.vehicle_id for a in agents}
+    rows = sorted([(d.t_s, a.cfg.vehicle_id, d.key, d.path_length_m)
+                   for a in agents for d in a.record.detections]
+                  + [(t, vid, key, None) for a in agents
+                     for key, (t, vid) in a.record.peer_found.items() if vid not in ours],
+                  key=lambda r: r[:3])
+    for t, vid, key, path in rows:
+        found.record(key, vid, t, path)
     return found
 
 
@@ -121,8 +128,11 @@ def write_report(result) -> str:
 
 
 def summary_text(r: dict) -> str:
-    lines = [f"mission {r['mission']}: found {r['targets_found']}/{r['targets_total']} targets, "
-             f"working time {r['working_time_s']:.1f} s, total path "
+    ours = {v["id"] for v in r["vehicle_runs"]}
+    heard = sum(f["vehicle"] not in ours for f in r["found"])
+    by = f" ({heard} of them heard from peers)" if heard else ""
+    lines = [f"mission {r['mission']}: found {r['targets_found']}/{r['targets_total']} targets"
+             f"{by}, working time {r['working_time_s']:.1f} s, total path "
              f"{r['total_path_length_m']:.1f} m"]
     for v in r["vehicle_runs"]:
         state = "landed, disarmed" if v["landed_at_end"] and not v["armed_at_end"] else (

@@ -28,11 +28,12 @@ def render_markdown(result, r: dict) -> str:
                      f"{v['error'] or v['end_reason'] or ''} |")
     lines += ["", "## Detections", "", "| t (s) | vehicle | target | lat | lon |",
               "|---|---|---|---|---|"]
+    own = {(v["id"], d["target"]): d for v in r["vehicle_runs"] for d in v["detections"]}
     for f in r["found"]:
-        det = next(d for v in r["vehicle_runs"] if v["id"] == f["vehicle"]
-                   for d in v["detections"] if d["target"] == f["target"])
-        lines.append(f"| {f['t_s']:.1f} | {f['vehicle']} | {f['target']} | "
-                     f"{det['lat_deg']:.7f} | {det['lon_deg']:.7f} |")
+        det = own.get((f["vehicle"], f["target"]))
+        where = (f"{det['lat_deg']:.7f} | {det['lon_deg']:.7f}" if det is not None
+                 else "heard from the peer | (its own report has it)")
+        lines.append(f"| {f['t_s']:.1f} | {f['vehicle']} | {f['target']} | {where} |")
     lines += ["", "Files: `report.json` (metrics and link statistics), `map.png`, "
               "`detections.geojson`, `paths.geojson` (WGS84), `vehicleN.tlog` (every MAVLink "
               "message sent and received).", ""]
