@@ -1,7 +1,8 @@
 """The ``gcs`` command line.
 
 Operator-facing errors (bad mission or scene files, bad flags) are one line on
-stderr and exit code 2; no traceback reaches an operator.
+stderr and exit code 2; a peer bus that cannot open (no router, credentials refused)
+is one line and exit code 1. No traceback reaches an operator.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from gcs.mission import (
     scene_cli,
 )
 from gcs.monitor_cli import MonitorUsageError
+from gcs.peers import PeerBusError
 from gcs.planner.registry import planner_names
 from gcs.progress import ProgressBar
 from gcs.run_cli import RunUsageError
@@ -44,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             RunUsageError, MonitorUsageError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except PeerBusError as exc:  # not bad input: the network refused (exit 1)
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("gcs: interrupted", file=sys.stderr)
         return 130

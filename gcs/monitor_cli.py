@@ -49,11 +49,7 @@ def monitor_command(args: argparse.Namespace) -> int:
     clock = WallClock()
     session = MonitorSession(cfg, state, clock,
                              n_cells=None if base is None else int(base.size))
-    try:
-        session.open()
-    except Exception as e:  # zenoh.ZError and friends: one line for the operator
-        raise MonitorUsageError(f"zenoh: cannot open a session ({mode}, connect "
-                                f"{list(connect)}): {e}") from None
+    session.open()  # a PeerBusError (one line) if it cannot
     try:
         asyncio.run(follow(session, clock, duration_s=args.duration, out=_print))
     finally:

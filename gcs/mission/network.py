@@ -194,6 +194,27 @@ def parse_zenoh(path: Path, table: Any) -> ZenohSpec:
         config_file = path.parent / name
         if not config_file.is_file():
             raise MissionFileError(path, "zenoh.config_file", f"file not found: {config_file}")
+        _check_zenoh_file(path, config_file)
     return ZenohSpec(mode=mode, listen=_endpoints(path, "zenoh.listen", table.get("listen", [])),
                      connect=_endpoints(path, "zenoh.connect", table.get("connect", [])),
                      key_prefix=prefix, config_file=config_file)
+
+
+def _check_zenoh_file(path: Path, config_file: Path) -> None:
+    """Parse the Zenoh config file now, so that a typo is a mission error naming the
+    file and where Zenoh's parser stopped, not a failure at take-off."""
+    import re
+
+    import zenoh
+
+    try:
+        zenoh.Config.from_file(str(config_file))
+    except zenoh.ZError as e:
+        text = " ".join(str(e).split())
+        text = re.sub(r"\s*at /\S+:\d+\.?$", "", text)
+        m = re.search(r"-->\s*(\d+):(\d+).*?=\s*(.*)$", text)
+        if m:  # pest's "--> line:col | ... = expected ..." in one line
+            text = f"line {m[1]}, column {m[2]}: {m[3]}"
+        raise MissionFileError(path, "zenoh.config_file", "expected a Zenoh config "
+                               f"(.json5, .json or .yaml) that Zenoh accepts; {config_file.name}"
+                               f": {text}") from None

@@ -22,6 +22,11 @@ class TargetReport:
 Message = PeerState | TargetReport
 
 
+class PeerBusError(Exception):
+    """A bus that cannot open (a router not reachable, credentials refused); one line
+    for the operator."""
+
+
 class PeerBus(Protocol):
     def publish(self, msg: Message) -> None: ...
 

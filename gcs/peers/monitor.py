@@ -164,16 +164,14 @@ class MonitorSession:
         self._entities: list = []
 
     def open(self) -> MonitorSession:
-        import zenoh
-
-        from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
+        from gcs.peers.zenoh_bus import ZenohBusConfig, open_session, zenoh_config
 
         c = self.cfg
         conf = zenoh_config(ZenohBusConfig(vehicle_id=-1, mission=c.mission,
                                            key_prefix=c.key_prefix, mode=c.mode,
                                            listen=c.listen, connect=c.connect,
                                            config_file=c.config_file))
-        self._session = s = zenoh.open(conf)
+        self._session = s = open_session(conf, mode=c.mode, listen=c.listen, connect=c.connect)
         try:
             for t in TOPICS:
                 self._entities.append(s.declare_subscriber(f"{c.base_key}/*/{t}",

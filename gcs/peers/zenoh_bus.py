@@ -33,6 +33,7 @@ import zenoh
 from gcs.clock import Clock
 from gcs.peers.codec import Message, PayloadError, decode, encode, sender, topic
 from gcs.peers.linkmodel import DelayLine, LinkEmulator, NetworkModel
+from gcs.peers.memory import PeerBusError
 from gcs.searcher import PeerState
 
 TOPICS = ("state", "found", "coverage")
@@ -82,6 +83,19 @@ def zenoh_config(cfg: ZenohBusConfig) -> zenoh.Config:
     return conf
 
 
+def open_session(conf: zenoh.Config, *, mode: str, listen, connect) -> zenoh.Session:
+    """``zenoh.open`` with its failure (no router at the endpoints, credentials or
+    certificates refused, a listen port taken) as one :class:`PeerBusError` line."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as e:
+        why = str(e).splitlines()[0].split("  at /")[0].split(" at /")[0].strip()
+        raise PeerBusError(
+            f"zenoh: cannot open a {mode} session (listen {list(listen)}, connect "
+            f"{list(connect)}): {why}; check [zenoh] endpoints, that the router is up, and "
+            "the credentials or certificates in zenoh.config_file") from None
+
+
 def close_session(session: zenoh.Session | None, entities) -> None:
     """Undeclare ``entities`` (subscribers, tokens, publishers; last declared first) and
     close ``session``. An open session with callback subscribers hangs interpreter exit,
@@ -114,7 +128,8 @@ class ZenohPeerBus:
     # ----- life cycle ------------------------------------------------------------
     def open(self) -> ZenohPeerBus:
         cfg = self.cfg
-        s = zenoh.open(zenoh_config(cfg))
+        s = open_session(zenoh_config(cfg), mode=cfg.mode, listen=cfg.listen,
+                         connect=cfg.connect)
         self._session = s
         try:
             base, me = cfg.base_key, cfg.vehicle_id

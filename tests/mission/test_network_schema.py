@@ -109,6 +109,18 @@ def test_bad_network_values_name_the_field(tmp_path, extra, field, words):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("name, text, words", [
+    ("z.json5", "{ mode: 'peer', listen: { endpoints: [ }\n", "line 1, column"),
+    ("z.txt", "{}\n", "Unsupported file type"),
+])
+def test_a_zenoh_file_zenoh_refuses_is_a_mission_error(tmp_path, name, text, words):
+    (tmp_path / name).write_text(text)
+    with pytest.raises(MissionFileError) as e:
+        _load(tmp_path, f'[zenoh]\nconfig_file = "{name}"\n')
+    assert e.value.field == "zenoh.config_file" and words in e.value.reason
+    assert "\n" not in str(e.value) and ".rs" not in str(e.value)
+
+
 def test_zenoh_table(tmp_path):
     (tmp_path / "z.json5").write_text("{}")
     m = _load(tmp_path, """
