@@ -1,6 +1,13 @@
-"""Planner step latency of the paper's planner on 200x200 and 1000x1000 cell maps.
+"""Planner step latency and memory on 200x200, 1000x1000 and 3000x3000 cell maps.
 
-Run: ``.venv/bin/python -m benchmarks.planner_step [--steps N] [--sizes 200,1000] [--out F]``
+Run: ``.venv/bin/python -m benchmarks.planner_step [--steps N] [--sizes 200,1000,3000]
+[--planners lookahead,lookahead-paper] [--out F]``
+
+Two planners: ``lookahead`` (the product: the paper's tree, then the endgame sweep
+once it pays more) and ``lookahead-paper`` (the tree at every step, as in the paper),
+so the tree's cost is measured on every map size even where the product sweeps.
+Each (size, planner) runs in a fresh process, whose peak RSS is reported: the
+planner, its belief and caches, and the interpreter with numpy and scipy.
 
 The planner flies a real search: after each step the vehicle follows the
 planned trajectory for one replanning period and its footprint clears the
@@ -13,7 +20,11 @@ BLAS pinned to one thread, so the numbers are for one core.
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from benchmarks.machine import header, single_thread
@@ -33,12 +44,17 @@ DT_S = 0.2
 _PARTS = ("lookahead tree (all)", "ray gains", "footprint sweeps", "trajectory QP")
 
 
-def run_size(cells: int, steps: int, seed: int = 1) -> dict[str, float]:
+def run_size(cells: int, steps: int, seed: int = 1,
+             planner: str = "lookahead") -> dict[str, float]:
     scene = generate_scene(
         "blobs", seed, {"width_m": float(cells), "height_m": float(cells), "cell_m": 1.0,
                         "n_blobs": 6, "n_targets": 10},
     )
     settings = SearchSettings()
+    if planner == "lookahead-paper":
+        settings = replace(settings, endgame="off")
+    elif planner != "lookahead":
+        raise ValueError(f"planner: expected lookahead or lookahead-paper, got {planner!r}")
     grid = scene.grid
     belief = Belief(grid, scene.prior)
     planner = LookaheadPlanner(grid, settings, vehicle_id=1)
@@ -61,7 +77,7 @@ def run_size(cells: int, steps: int, seed: int = 1) -> dict[str, float]:
     return {"p50": p50, "p95": p95, "p99": p99, "max": ms.max(), "n": len(ms), "modes": modes}
 
 
-def breakdown(cells: int, steps: int) -> dict[str, float]:
+def breakdown(cells: int, steps: int, planner: str = "lookahead") -> dict[str, float]:
     """Mean ms per step spent in the planner's parts, from a second, instrumented run."""
     import gcs.planner.lookahead as lookahead
     import gcs.planner.paper as paper
@@ -89,47 +105,82 @@ def breakdown(cells: int, steps: int) -> dict[str, float]:
     for obj, name, label in patches:
         setattr(obj, name, timed(getattr(obj, name), label))
     try:
-        run_size(cells, steps)
+        run_size(cells, steps, planner=planner)
     finally:
         for obj, name, fn in saved:
             setattr(obj, name, fn)
     return {k: v / steps * 1e3 for k, v in spent.items()}
 
 
+def _child(cells: int, planner: str, steps: int) -> dict:
+    """One (size, planner) measured in this process: latency, breakdown, peak RSS."""
+    r = run_size(cells, steps, planner=planner)
+    r["parts"] = breakdown(cells, steps, planner=planner)
+    r["rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
+    return {k: (float(v) if isinstance(v, np.floating) else v) for k, v in r.items()}
+
+
+def measure(cells: int, planner: str, steps: int) -> dict:
+    """``_child`` in a fresh interpreter, so its peak RSS is its own."""
+    out = subprocess.run([sys.executable, "-m", "benchmarks.planner_step", "--child",
+                          json.dumps([cells, planner, steps])],
+                         capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+GOALS_P99_MS = {200: 5.0, 1000: 30.0}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--sizes", default="200,1000")
+    ap.add_argument("--sizes", default="200,1000,3000")
+    ap.add_argument("--planners", default="lookahead,lookahead-paper")
     ap.add_argument("--out", type=Path, help="write the markdown results here")
+    ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(_child(*json.loads(args.child))))
+        return 0
     sizes = [int(s) for s in args.sizes.split(",")]
+    planners = args.planners.split(",")
     rows, parts = [], []
     for n in sizes:
-        r = run_size(n, args.steps)
-        rows.append(
-            f"| {n}x{n} | {r['n']} | {r['p50']:.2f} | {r['p95']:.2f} | {r['p99']:.2f} "
-            f"| {r['max']:.2f} | {', '.join(f'{k} {v}' for k, v in sorted(r['modes'].items()))} |"
-        )
-        print(rows[-1], flush=True)
-        b = breakdown(n, args.steps)
-        parts.append(f"| {n}x{n} | " + " | ".join(f"{b.get(k, 0.0):.2f}" for k in _PARTS) + " |")
+        for planner in planners:
+            r = measure(n, planner, args.steps)
+            goal = GOALS_P99_MS.get(n)
+            verdict = "" if goal is None else (
+                f"{'met' if r['p99'] <= goal else 'missed'} (<= {goal:g})")
+            rows.append(
+                f"| {n}x{n} | {planner} | {r['n']} | {r['p50']:.2f} | {r['p95']:.2f} "
+                f"| {r['p99']:.2f} | {r['max']:.2f} | {verdict} | {r['rss_mb']:.0f} "
+                f"| {', '.join(f'{k} {v}' for k, v in sorted(r['modes'].items()))} |")
+            print(rows[-1], flush=True)
+            b = r["parts"]
+            parts.append(f"| {n}x{n} | {planner} | "
+                         + " | ".join(f"{b.get(k, 0.0):.2f}" for k in _PARTS) + " |")
     flags = argv if argv is not None else sys.argv[1:]
     cmd = "python -m benchmarks.planner_step " + " ".join(flags)
     text = "\n".join(
         [
-            "# Planner step latency (paper planner, one core)",
+            "# Planner step latency and memory (one core)",
             "",
             header(cmd.strip()),
             "",
-            "| map (cells, 1 m) | steps | p50 ms | p95 ms | p99 ms | max ms | plan modes |",
-            "|---|---|---|---|---|---|---|",
+            "p99 goals on one core: 5 ms at 200x200, 30 ms at 1000x1000. Peak RSS is the",
+            "whole measuring process (interpreter, numpy, scipy, the planner and its belief).",
+            "",
+            "| map (cells, 1 m) | planner | steps | p50 ms | p95 ms | p99 ms | max ms "
+            "| p99 goal | peak RSS MB | plan modes |",
+            "|---|---|---|---|---|---|---|---|---|---|",
             *rows,
             "",
             "Where a step's time goes (mean ms per step, from a second run with each part",
             "timed; the tree includes its ray gains and sweeps):",
             "",
-            "| map | " + " | ".join(_PARTS) + " |",
-            "|---" * (len(_PARTS) + 1) + "|",
+            "| map | planner | " + " | ".join(_PARTS) + " |",
+            "|---" * (len(_PARTS) + 2) + "|",
             *parts,
             "",
         ]

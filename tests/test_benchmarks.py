@@ -7,7 +7,7 @@ def test_planner_step_benchmark_runs(tmp_path, capsys):
     out = tmp_path / "r.md"
     assert planner_step.main(["--steps", "3", "--sizes", "60", "--out", str(out)]) == 0
     text = out.read_text()
-    assert "| 60x60 | 3 |" in text
+    assert "| 60x60 | lookahead | 3 |" in text and "| 60x60 | lookahead-paper | 3 |" in text
     assert "machine:" in text and "command:" in text
 
 

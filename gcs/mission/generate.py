@@ -28,8 +28,9 @@ import numpy as np
 from gcs.mission._fields import show
 from gcs.mission.scene import Scene
 
-#: total cells a generated map may have
-MAX_CELLS = 4_000_000
+#: total cells a generated map may have: 3000 x 3000, the largest map the planner-step
+#: benchmark measures (its belief alone is 72 MB per vehicle)
+MAX_CELLS = 9_000_000
 #: floor of the true intensity, as a share of its peak
 _FLOOR_FRACTION = 0.02
 #: sd of the prior's blob-centre jitter, as a share of each blob's smaller sigma

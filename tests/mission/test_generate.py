@@ -130,7 +130,7 @@ def test_targets_follow_the_truth() -> None:
         ({"width_m": float("nan")}, "width_m", "got nan"),
         ({"height_m": 0}, "height_m", "expected a positive number of metres"),
         ({"cell_m": float("inf")}, "cell_m", "got inf"),
-        ({"cell_m": 0.01}, "cell_m", "at most 4000000 cells"),
+        ({"cell_m": 0.01}, "cell_m", "at most 9000000 cells"),
         ({"width_m": 0.5}, "width_m", "expected at least cell_m (1 m)"),
         ({"n_blobs": 2.0}, "n_blobs", "expected an integer from 1 to 64, got 2.0"),
         ({"n_blobs": 0}, "n_blobs", "from 1 to 64"),
