@@ -1,7 +1,8 @@
 """The ``vehicle-sim`` command line.
 
     vehicle-sim --sysid N --connect CONN [--profile px4|ardupilot] [--scene scene.npz]
-                [--home LAT,LON,ALT] [--speedup K] [--count N] [--shared-port] ...
+                [--home LAT,LON,ALT] [--speedup K] [--count N] [--shared-port]
+                [--signing-key-file PATH] ...
 
 Errors are one line naming the flag and what was expected, with exit code 2.
 SIGINT and SIGTERM stop the simulator cleanly (exit code 0).
@@ -15,12 +16,14 @@ import logging
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from vehicle_sim.clock import ScaledClock
+from vehicle_sim.clock import ScaledClock, unix_time_s
 from vehicle_sim.geo import DEFAULT_ORIGIN, GeoOrigin
 from vehicle_sim.profiles import PROFILES
 from vehicle_sim.runner import Running, SimConfig, run
 from vehicle_sim.scene import SceneError, SceneTruth, load_scene
+from vehicle_sim.signing import SigningKey, SigningKeyError, TimestampStore, load_key
 from vehicle_sim.transport import parse_conn
 from vehicle_sim.vehicle import VehicleConfig, default_start
 
@@ -56,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--fov", type=str, default="90", help="camera field of view, degrees (0, 180)")
     a("--param", action="append", default=[], metavar="NAME=VALUE",
       help="initial parameter value (repeatable)")
+    a("--signing-key-file", type=str, default=None, metavar="PATH",
+      help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
+           "commands; timestamps are kept in PATH.timestamp")
     a("--verbose", "-v", action="store_true", help="log debug messages")
     a("--version", action="store_true", help="print the version and exit")
     return p
@@ -146,7 +152,19 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
         vehicles.append(vc)
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]
-    return SimConfig(vehicles=vehicles, conns=conns, scene=scene), speedup
+    signing = _signing(args.signing_key_file)
+    return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing), speedup
+
+
+def _signing(path: str | None) -> tuple[SigningKey, TimestampStore] | None:
+    """The key and its timestamp state; the error names the flag, never the key."""
+    if path is None:
+        return None
+    try:
+        key = load_key(Path(path))
+        return key, TimestampStore.beside(Path(path), unix_now=unix_time_s)
+    except SigningKeyError as e:
+        raise CliError("--signing-key-file", str(e)) from None
 
 
 def _check_params(vc: VehicleConfig, scene: SceneTruth | None) -> None:
@@ -212,15 +230,34 @@ async def _serve(cfg: SimConfig, speedup: float) -> None:
         for v in r.vehicles:
             link = next(link for link in r.links if v.sysid in link.endpoints)
             host, port = link.bound
+            signed = "" if link.signing is None else f", signed (key id {link.signing.key.key_id})"
             print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {link.spec.mode}:"
                   f"{host}:{port}" + (f" -> {link.spec.host}:{link.spec.port}"
-                                      if link.spec.mode == "udpout" else ""), flush=True)
+                                      if link.spec.mode == "udpout" else "") + signed,
+                  flush=True)
 
     state = await run(cfg, ScaledClock(speedup), stop, ready)
     malformed = sum(link.malformed for link in state.links)
     datagrams = sum(link.datagrams for link in state.links)
     print(f"vehicle-sim: stopped at t={state.t_s:.1f} s simulated; {datagrams} datagrams in, "
-          f"{malformed} malformed", flush=True)
+          f"{malformed} malformed" + _signing_summary(state), flush=True)
+
+
+def _signing_summary(state: Running) -> str:
+    """``; signing: ...`` totals over the links (empty without signing)."""
+    stats = [link.signing.stats for link in state.links if link.signing is not None]
+    if not stats:
+        return ""
+    total = {k: sum(getattr(s, k) for s in stats)
+             for k in ("signed_in", "untrusted", "unsigned", "bad_signature", "replayed",
+                       "signed_out")}
+    rejected = sum(s.rejected for s in stats)
+    invalid = total["unsigned"] + total["bad_signature"] + total["replayed"]
+    return (f"; signing: {total['signed_in']} signed in, {total['signed_out']} signed out, "
+            f"{invalid} without a valid signature ({total['unsigned']} unsigned, "
+            f"{total['bad_signature']} wrongly signed, {total['replayed']} replayed): "
+            f"{total['untrusted']} HEARTBEAT/RADIO_STATUS kept as presence only, "
+            f"{rejected} rejected")
 
 
 if __name__ == "__main__":

@@ -92,6 +92,11 @@ async def yield_to_loop(times: int = 4) -> None:
         await asyncio.sleep(0)
 
 
+def unix_time_s() -> float:
+    """Seconds since the Unix epoch: only for MAVLink signing timestamps (never pacing)."""
+    return time.time()
+
+
 def wall_seconds() -> float:
     """Monotonic wall seconds, for reporting elapsed real time only (never for behaviour)."""
     return time.monotonic()

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from vehicle_sim.clock import Clock
 from vehicle_sim.endpoint import VehicleEndpoint
 from vehicle_sim.scene import SceneTruth
+from vehicle_sim.signing import LinkSigning, SigningKey, TimestampStore
 from vehicle_sim.transport import ConnSpec, UdpLink
 from vehicle_sim.vehicle import SimVehicle, VehicleConfig
 
@@ -32,6 +33,8 @@ class SimConfig:
     conns: list[ConnSpec]
     scene: SceneTruth | None = None
     dt_s: float = 0.02
+    #: MAVLink signing: the key and its timestamps (None: signing off)
+    signing: tuple[SigningKey, TimestampStore] | None = None
 
 
 @dataclass
@@ -50,8 +53,9 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
     state = Running()
     shared = len(cfg.conns) == 1 and len(cfg.vehicles) > 1
     try:
-        for spec in cfg.conns:
-            state.links.append(await UdpLink(spec, clock.now).open())
+        for k, spec in enumerate(cfg.conns):
+            signing = None if cfg.signing is None else LinkSigning(*cfg.signing, link_id=k + 1)
+            state.links.append(await UdpLink(spec, clock.now, signing=signing).open())
         for k, vc in enumerate(cfg.vehicles):
             link = state.links[0 if shared else k]
             v = SimVehicle(vc, cfg.scene)

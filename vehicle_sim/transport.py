@@ -10,6 +10,11 @@ A datagram that is not entirely well-formed MAVLink (bad CRC, unknown message, j
 a truncated tail) counts as malformed; its good messages, if any, are still used.
 Messages with a ``target_system`` go only to that vehicle (0: to all); several
 vehicles can share one link.
+
+With signing (``vehicle_sim.signing``) every frame sent is signed, and only correctly
+signed messages reach the vehicles; an unsigned HEARTBEAT or RADIO_STATUS only makes its
+sender a peer (it receives telemetry), and everything else unsigned or wrongly signed is
+counted and dropped.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from vehicle_sim.endpoint import VehicleEndpoint
+from vehicle_sim.signing import REJECTED, TRUSTED, LinkSigning
 
 log = logging.getLogger("vehicle_sim")
 MAX_PEERS = 8
@@ -79,9 +85,11 @@ def decode_datagram(data: bytes) -> tuple[list, bool]:
 class UdpLink(asyncio.DatagramProtocol):
     """One UDP socket serving one or more vehicle endpoints."""
 
-    def __init__(self, spec: ConnSpec, now: Callable[[], float]) -> None:
+    def __init__(self, spec: ConnSpec, now: Callable[[], float], *,
+                 signing: LinkSigning | None = None) -> None:
         self.spec = spec
         self.now = now
+        self.signing = signing
         self.endpoints: dict[int, VehicleEndpoint] = {}
         self.peers: OrderedDict[Addr, None] = OrderedDict()
         self.transport: asyncio.DatagramTransport | None = None
@@ -123,6 +131,11 @@ class UdpLink(asyncio.DatagramProtocol):
     def send(self, buf: bytes) -> None:
         if self.transport is None or self.transport.is_closing():
             return
+        if self.signing is not None:
+            signed = self.signing.sign(buf)
+            if signed is None:
+                return
+            buf = signed
         if self.spec.mode == "udpout":
             self.transport.sendto(buf)
             return
@@ -134,7 +147,12 @@ class UdpLink(asyncio.DatagramProtocol):
         msgs, bad = decode_datagram(data)
         if bad:
             self.malformed += 1
-        if msgs and self.spec.mode == "udpin":
+        heard = bool(msgs)
+        if self.signing is not None:
+            verdicts = [self.signing.check(m) for m in msgs]
+            heard = any(v != REJECTED for v in verdicts)
+            msgs = [m for m, v in zip(msgs, verdicts, strict=True) if v == TRUSTED]
+        if heard and self.spec.mode == "udpin":
             self.peers[addr] = None
             self.peers.move_to_end(addr)
             while len(self.peers) > MAX_PEERS:
