@@ -3,6 +3,12 @@
 A message goes to the handler registered for its source system; messages from
 systems nobody registered are counted (``unrouted``) and dropped. Malformed input
 (bad CRC, unknown id, junk, a truncated tail) is dropped and counted, never raised.
+
+With a :class:`~gcs.link.signing.LinkSigner` every frame sent is signed (one that
+cannot be, such as MAVLink 1, is dropped and counted), and only correctly signed
+messages reach the handlers. An unsigned or wrongly signed HEARTBEAT or RADIO_STATUS
+is counted as presence only (the signer's per-system counters, which a timeout's
+message quotes); every other one is dropped and counted.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from gcs.link.codec import M, StreamDecoder, decode_datagram
+from gcs.link.signing import LinkSigner, Verdict
 from gcs.link.transport import open_transport
 
 log = logging.getLogger("gcs.link")
@@ -26,11 +33,14 @@ class LinkCounters:
     unrouted: int = 0
     handler_errors: int = 0
     sent: int = 0
+    #: messages without a valid signature, not handled (signing on)
+    unverified: int = 0
 
 
 class MavConnection:
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, *, signer: LinkSigner | None = None) -> None:
         self.text = text
+        self.signer = signer
         self.counters = LinkCounters()
         self._handlers: dict[int, Handler] = {}
         self._stream = StreamDecoder()
@@ -57,6 +67,9 @@ class MavConnection:
             c.malformed += n_bad
         for msg in msgs:
             c.messages += 1
+            if self.signer is not None and self.signer.check(msg) is not Verdict.TRUSTED:
+                c.unverified += 1
+                continue
             handler = self._handlers.get(msg.get_srcSystem())
             if handler is None:
                 c.unrouted += 1
@@ -69,6 +82,11 @@ class MavConnection:
                               msg.get_srcSystem())
 
     def send(self, frame: bytes) -> None:
+        if self.signer is not None:
+            signed = self.signer.sign(frame)
+            if signed is None:
+                return
+            frame = signed
         self.counters.sent += 1
         if self.transport is not None:
             self.transport.send(frame)

@@ -3,6 +3,10 @@
 Several :class:`VehicleLink` may share one :class:`MavConnection` (one port): each
 registers for its own sysid. Waiting is event-driven: every telemetry update wakes
 the waiters of :meth:`wait_for`, whose deadlines run on the injected clock.
+
+With signing on (the connection's signer), frames are signed by the connection as they
+leave and checked before they arrive here; the tlog and the frame hooks (MAVSDK) get
+every frame without its signature block, as the signing spec asks of logs.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from gcs.link.camera import CAMERA_COMPONENT, CameraDetection, CameraTracker
 from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
+from gcs.link.signing import strip_signature
 from gcs.link.telemetry import VehicleTelemetry, update
 from gcs.link.tlog import TlogWriter
 
@@ -28,12 +33,13 @@ PVA_TYPE_MASK = M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 class LinkTimeout(Exception):
     """The vehicle did not reach the awaited state in time."""
 
-    def __init__(self, sysid: int, what: str, timeout_s: float) -> None:
-        super().__init__(sysid, what, timeout_s)
-        self.sysid, self.what, self.timeout_s = sysid, what, timeout_s
+    def __init__(self, sysid: int, what: str, timeout_s: float, hint: str | None = None) -> None:
+        super().__init__(sysid, what, timeout_s, hint)
+        self.sysid, self.what, self.timeout_s, self.hint = sysid, what, timeout_s, hint
 
     def __str__(self) -> str:
-        return f"vehicle {self.sysid}: {self.what}: not within {self.timeout_s:g} s"
+        text = f"vehicle {self.sysid}: {self.what}: not within {self.timeout_s:g} s"
+        return text if self.hint is None else f"{text} ({self.hint})"
 
 
 @dataclass
@@ -100,7 +106,7 @@ class VehicleLink:
     # ----- incoming ---------------------------------------------------------------
     def handle(self, msg: M.MAVLink_message) -> None:
         self.stats.rx_messages += 1
-        frame = bytes(msg.get_msgbuf())
+        frame = strip_signature(bytes(msg.get_msgbuf()))
         if self.tlog is not None:
             self.tlog.write(frame)
         for hook in self.frame_hooks:
@@ -145,7 +151,9 @@ class VehicleLink:
             try:
                 await with_deadline(self.clock, self._changed.wait(), deadline)
             except TimeoutError:
-                raise LinkTimeout(self.sysid, what, timeout_s) from None
+                signer = self.conn.signer
+                hint = None if signer is None else signer.hint(self.sysid)
+                raise LinkTimeout(self.sysid, what, timeout_s, hint) from None
         return self.state
 
     def close(self) -> None:
