@@ -7,8 +7,9 @@ https://mavlink.io/en/guide/message_signing.html:
 - every frame the vehicle sends is signed with the link's id and a timestamp (10 µs
   ticks since 2015) that only grows: ``max(last + 1, now)``, raised to every correctly
   signed timestamp received, and saved 10 s ahead of use in ``<key file>.timestamp``
-  (atomic rename, the maximum of what is there kept, under an flock on the key file), so
-  a restarted simulator starts from ``max(saved, now) + 1``;
+  (atomic rename, the maximum of what is there kept, under an flock on the key file; on
+  a background thread once half of that is used), so a restarted simulator starts from
+  ``max(saved, now) + 1``;
 - a received frame is *trusted* if its signature is right and its timestamp is newer
   than the last of its (link id, system, component) stream (a new stream: at most one
   minute behind ours). The signature is checked before the stream's timestamp moves, so
@@ -27,6 +28,7 @@ import hmac
 import logging
 import os
 import struct
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,6 +126,8 @@ class TimestampStore:
     def __init__(self, path: Path, *, lock_path: Path, unix_now: Callable[[], float]) -> None:
         self.path, self.lock_path, self._unix_now = path, lock_path, unix_now
         self.writes = 0
+        self._mutex = threading.Lock()
+        self._writer: threading.Thread | None = None
         self._last = max(_read_state(path), self._now())
         self._saved = self._last
         try:
@@ -144,20 +148,41 @@ class TimestampStore:
         return self._last
 
     def next(self) -> int:
+        """The next timestamp; the state is rewritten in the background once half the
+        lease is used, and waited for only if the lease ran out first."""
         t = max(self._last + 1, self._now())
         if t > self._saved:
-            try:
-                self._save(t + LEASE_TICKS)
-            except OSError as e:
-                self._saved = t + LEASE_TICKS
-                log.warning("cannot save signing timestamps to %s: %s", self.path, e)
+            self._save_logged(t + LEASE_TICKS)
+        elif t > self._saved - LEASE_TICKS // 2 and self._writer is None:
+            self._writer = threading.Thread(target=self._save_logged, args=(t + LEASE_TICKS,),
+                                            daemon=True)
+            self._writer.start()
         self._last = t
         return t
+
+    def join(self, timeout_s: float = 5.0) -> None:
+        writer = self._writer
+        if writer is not None:
+            writer.join(timeout_s)
+
+    def _save_logged(self, value: int) -> None:
+        try:
+            self._save(value)
+        except OSError as e:
+            self._saved = max(self._saved, value)
+            log.warning("cannot save signing timestamps to %s: %s", self.path, e)
+        finally:
+            if threading.current_thread() is self._writer:
+                self._writer = None
 
     def observe(self, t: int) -> None:
         self._last = max(self._last, t)
 
     def _save(self, value: int) -> None:
+        with self._mutex:
+            self._save_locked(value)
+
+    def _save_locked(self, value: int) -> None:
         fd = os.open(self.lock_path, os.O_RDONLY)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)

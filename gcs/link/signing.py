@@ -11,8 +11,10 @@
   before a timestamp beyond the saved one is used, ``timestamp + LEASE_TICKS`` (10 s) is
   written to the state file, atomically (temporary file, fsync, rename) and merged with
   what is there (the maximum wins, under an flock on the key file), so several
-  processes may share one state file. After a restart, even a crash or a wall clock
-  set back, signing starts from ``max(saved, now) + 1``: never a timestamp used before.
+  processes may share one state file. The write happens on a background thread when
+  half the lease is used, so the link never waits for the disk in normal operation.
+  After a restart, even a crash or a wall clock set back, signing starts from
+  ``max(saved, now) + 1``: never a timestamp used before.
 - **Frames** (:class:`LinkSigner`): :meth:`~LinkSigner.sign` appends the 13-byte
   signature (link id, timestamp, SHA-256/48) to an encoded frame; :meth:`~LinkSigner.check`
   sorts a received frame into TRUSTED (correctly signed, timestamp newer than the last
@@ -33,6 +35,7 @@ import hmac
 import logging
 import os
 import struct
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,6 +157,8 @@ class TimestampStore:
         self.path, self.lock_path, self._unix_now = path, lock_path, unix_now
         self.writes = 0
         self.write_errors = 0
+        self._mutex = threading.Lock()
+        self._writer: threading.Thread | None = None
         saved = read_state(path)
         self._last = max(saved, self._now_ticks())
         self._saved = self._last
@@ -176,18 +181,35 @@ class TimestampStore:
         return self._last
 
     def next(self) -> int:
-        """A timestamp greater than every one before (saving ahead when needed)."""
+        """A timestamp greater than every one before. The state file is rewritten on a
+        background thread once half the lease is used (so a slow disk never stalls the
+        link); only if the lease runs out first does this wait for the write."""
         t = max(self._last + 1, self._now_ticks())
         if t > self._saved:
-            try:
-                self._save(t + LEASE_TICKS)
-            except OSError as e:  # keep flying; the operator sees it once per lease
-                self.write_errors += 1
-                self._saved = t + LEASE_TICKS
-                log.warning("cannot save signing timestamps to %s: %s", self.path,
-                            e.strerror or e)
+            self._save_or_warn(t + LEASE_TICKS)
+        elif t > self._saved - LEASE_TICKS // 2 and self._writer is None:
+            self._writer = threading.Thread(target=self._save_or_warn, args=(t + LEASE_TICKS,),
+                                            name="signing timestamps", daemon=True)
+            self._writer.start()
         self._last = t
         return t
+
+    def join(self, timeout_s: float = 5.0) -> None:
+        """Wait for a background write (tests, clean shutdown)."""
+        writer = self._writer
+        if writer is not None:
+            writer.join(timeout_s)
+
+    def _save_or_warn(self, value: int) -> None:
+        try:
+            self._save(value)
+        except OSError as e:  # keep flying; tried again after the next lease
+            self.write_errors += 1
+            self._saved = max(self._saved, value)
+            log.warning("cannot save signing timestamps to %s: %s", self.path, e.strerror or e)
+        finally:
+            if threading.current_thread() is self._writer:
+                self._writer = None
 
     def observe(self, t: int) -> None:
         """A correctly signed frame's timestamp: ours never falls behind it."""
@@ -195,7 +217,7 @@ class TimestampStore:
             self._last = t
 
     def _save(self, value: int) -> None:
-        with open(self.lock_path, "rb") as lock:
+        with self._mutex, open(self.lock_path, "rb") as lock:
             fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
             try:
                 value = max(value, read_state(self.path))

@@ -5,8 +5,10 @@ implementations: the ground's (gcs.link.signing) and the simulator's (vehicle_si
 
 from __future__ import annotations
 
+import os
 import pickle
 import secrets
+import threading
 
 import pytest
 
@@ -126,7 +128,7 @@ def test_timestamps_never_repeat_across_a_restart_with_the_clock_set_back(mod, t
         used.append(store.next())
         wall.t += 0.37  # 74 s in all: the state file was rewritten along the way
     assert store.writes >= 5
-    del store  # gone without any shutdown
+    del store  # gone without any shutdown (perhaps with a write still under way)
     wall.t -= 3600.0
     again = mod.TimestampStore.beside(kf, unix_now=wall)
     fresh = [again.next() for _ in range(10)]
@@ -141,11 +143,30 @@ def test_the_state_file_is_saved_ahead_rarely_and_atomically(mod, tmp_path):
     for _ in range(10_000):  # 10 s of frames at 1 kHz: about one save per 10 s lease
         store.next()
         wall.t += 0.001
-    assert store.writes <= 3
+    store.join()
+    assert 2 <= store.writes <= 4
     state = mod.state_path_for(kf)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fleet.key", "fleet.key.timestamp"]
     saved = int(state.read_text())
     assert state.read_text() == f"{saved}\n" and saved >= store.current
+
+
+@IMPLS
+def test_a_slow_disk_never_holds_up_signing(mod, tmp_path, monkeypatch):
+    """Half-way through the lease the state is rewritten on a background thread: with
+    the disk stuck in fsync, timestamps keep coming, and the write lands afterwards."""
+    wall, kf = Wall(), key_file(tmp_path)
+    store = mod.TimestampStore.beside(kf, unix_now=wall)
+    gate, fsync = threading.Event(), os.fsync
+    monkeypatch.setattr(mod.os, "fsync", lambda fd: (gate.wait(10.0), fsync(fd)))
+    wall.t += 0.6 * mod.LEASE_TICKS / mod.TICKS_PER_S
+    before = store.writes
+    stamps = [store.next() for _ in range(100)]
+    assert store.writes == before and stamps == sorted(set(stamps))
+    gate.set()
+    store.join()
+    assert store.writes == before + 1
+    assert int(mod.state_path_for(kf).read_text()) >= stamps[-1] + mod.LEASE_TICKS // 2
 
 
 @IMPLS
@@ -158,6 +179,7 @@ def test_processes_sharing_a_state_file_keep_the_largest_timestamp(mod, tmp_path
     slow.t += 30.0  # past its lease: it saves again, with a value below the file's
     writes = behind.writes
     behind.next()
+    behind.join()
     assert behind.writes == writes + 1
     assert int(mod.state_path_for(kf).read_text()) == top  # the later writer did not lower it
 
