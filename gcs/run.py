@@ -10,6 +10,10 @@ that instant is t = 0 of the mission time, as in ``gcs simulate``.
 
 SIGINT/SIGTERM set the abort flag: every airborne vehicle returns home and lands; a
 second signal stops waiting. The simulators are stopped in every case.
+
+A vehicle with a signing key (its own or the mission's) gets a connection that signs
+and checks every frame (:mod:`gcs.link.signing`), one link id per connection, and one
+timestamp state per key file; under ``--sim`` its simulator gets the same key file.
 """
 
 from __future__ import annotations
@@ -31,10 +35,12 @@ from gcs.geo import GeoOrigin
 from gcs.link.adapters import make_adapter
 from gcs.link.camera import CameraDetection
 from gcs.link.connection import MavConnection
+from gcs.link.signing import LinkSigner, SigningKeyError, TimestampStore, load_key
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import parse_udp
 from gcs.link.vehicle import VehicleLink
-from gcs.mission import Mission, Scene, save_scene
+from gcs.mission import Mission, MissionFileError, Scene, save_scene
+from gcs.mission.flight import vehicle_key_file
 from gcs.peers.crdt import CoverageSync
 from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
@@ -128,6 +134,9 @@ def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: floa
            "--fov", repr(mission.run.camera_fov_deg)]
     for name, value in v.sim_params.items():
         cmd += ["--param", f"{name}={value!r}"]
+    key_file = vehicle_key_file(mission.run, v)
+    if key_file is not None:  # the path only: the key never appears on a command line
+        cmd += ["--signing-key-file", str(key_file.resolve())]
     log = open(log_path, "w")  # noqa: SIM115 - the child owns it; closed by the OS
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             env=dict(os.environ), start_new_session=True)
@@ -161,6 +170,8 @@ class MissionRunner:
         self.start = asyncio.Event()
         self.procs: dict[int, subprocess.Popen] = {}
         self._signals = 0
+        #: one timestamp state per key file, shared by the connections using it
+        self._stamps: dict[Path, TimestampStore] = {}
 
     def _on_signal(self) -> None:
         self._signals += 1
@@ -218,7 +229,8 @@ class MissionRunner:
         for v in m.vehicles:
             text = grounds[v.id]
             shared = v.connection is not None and text in result.connections
-            conn = result.connections[text] if shared else await MavConnection(text).open()
+            conn = result.connections[text] if shared else await MavConnection(
+                text, signer=self._signer(v, len(result.connections) + 1)).open()
             result.connections[text if v.connection else f"{text}#{v.id}"] = conn
             tlog = TlogWriter(self.out_dir / f"vehicle{v.id}.tlog", now=self.clock.now,
                               epoch_s=epoch)
@@ -243,6 +255,25 @@ class MissionRunner:
             result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
                                        bus=self._buses[v.id], clock=self.clock,
                                        target_key=key, coverage=coverage))
+
+    def _signer(self, v, link_id: int) -> LinkSigner | None:
+        """The signer of a vehicle's connection (None without a key); key or timestamp
+        trouble is a one-line mission error naming the field, never showing the key."""
+        key_file = vehicle_key_file(self.mission.run, v)
+        if key_file is None:
+            return None
+        fleet = (self.fleet_mission or self.mission).vehicles
+        k = next(k for k, w in enumerate(fleet) if w.id == v.id)
+        field = (f"vehicles[{k}].signing_key_file" if v.signing_key_file is not None
+                 else "run.signing_key_file")
+        try:
+            key = load_key(key_file)
+            where = key_file.resolve()
+            if where not in self._stamps:
+                self._stamps[where] = TimestampStore.beside(key_file, unix_now=unix_time_s)
+        except SigningKeyError as e:
+            raise MissionFileError(self.mission.path, field, str(e)) from None
+        return LinkSigner(key, self._stamps[where], link_id=min(link_id, 255))
 
     async def _fly(self, result: RunResult) -> None:
         agents = result.agents

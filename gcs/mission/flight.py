@@ -12,17 +12,24 @@ altitude_margin_m = 0.1                 # flown above h, so the camera sees a li
 belief_epsilon = 1e-4                   # end when less belief than this is left
 end_action = "rtl"                      # or "land"
 min_battery = 0.3                       # preflight: refuse below this charge fraction
+signing_key_file = "fleet.key"          # MAVLink 2 signing key of every vehicle (64 hex
+                                        # characters; relative to the mission file)
 
 [[vehicles]]
 autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
 connection = "udpin:0.0.0.0:14541"      # the GCS side; default with --sim: a free port
 sim_params = { COM_OF_LOSS_T = 2.0 }    # vehicle-sim --param values (--sim only)
+signing_key_file = "v1.key"             # this vehicle's own key, instead of run's
 ```
+
+A key file is read (and checked) when the mission loads; its content never appears in
+an error message. Vehicles sharing one connection must share one key.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,7 +46,7 @@ AUTOPILOTS = ("px4", "ardupilot", "mavsdk")
 END_ACTIONS = ("rtl", "land")
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 RUN_KEYS = ("setpoint_hz", "camera_fov_deg", "altitude_margin_m", "belief_epsilon",
-            "end_action", "min_battery")
+            "end_action", "min_battery", "signing_key_file")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +57,8 @@ class RunSpec:
     belief_epsilon: float = 1e-4
     end_action: str = "rtl"
     min_battery: float = 0.3
+    #: MAVLink 2 signing key of every vehicle without its own (None: no signing)
+    signing_key_file: Path | None = None
 
     def search_alt_m(self, sensor_side_m: float) -> float:
         """h from side = 2 h tan(fov / 2), plus the margin."""
@@ -91,12 +100,49 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
             raise MissionFileError(path, "run.end_action",
                                    f"expected one of {', '.join(END_ACTIONS)}, got {show(v)}")
         kw["end_action"] = v
+    if "signing_key_file" in table:
+        kw["signing_key_file"] = key_file_field(path, "run.signing_key_file",
+                                                table["signing_key_file"])
     return RunSpec(**kw)
+
+
+def key_file_field(path: Path, field: str, value: Any) -> Path:
+    """A signing key file, relative to the mission's folder, read and checked now."""
+    from gcs.link.signing import SigningKeyError, load_key
+
+    name = string_field(path, field, value, "a key file name (a string)")
+    key_path = path.parent / name
+    try:
+        load_key(key_path)
+    except SigningKeyError as e:
+        raise MissionFileError(path, field, str(e)) from None
+    return key_path
+
+
+def vehicle_key_file(run: RunSpec, vehicle: Any) -> Path | None:
+    """The signing key file a vehicle flies with: its own, else the mission's."""
+    return vehicle.signing_key_file or run.signing_key_file
+
+
+def check_shared_keys(path: Path, run: RunSpec, vehicles: Sequence[Any]) -> None:
+    """Vehicles on one connection share one signer, so they must share one key."""
+    first: dict[str, tuple[int, Path | None]] = {}
+    for k, v in enumerate(vehicles):
+        if v.connection is None:
+            continue
+        key = vehicle_key_file(run, v)
+        j, other = first.setdefault(v.connection, (k, key))
+        if j != k and (None if other is None else other.resolve()) != (
+                None if key is None else key.resolve()):
+            raise MissionFileError(path, f"vehicles[{k}].signing_key_file",
+                                   f"expected the key of vehicles[{j}], which shares its "
+                                   f"connection {v.connection!r}")
 
 
 def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict[str, Any]:
     """``autopilot``, ``connection`` and ``sim_params`` of one [[vehicles]] table."""
-    out: dict[str, Any] = {"autopilot": "px4", "connection": None, "sim_params": {}}
+    out: dict[str, Any] = {"autopilot": "px4", "connection": None, "sim_params": {},
+                           "signing_key_file": None}
     if "autopilot" in table:
         v = table["autopilot"]
         if v not in AUTOPILOTS:
@@ -122,4 +168,7 @@ def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict
             raise MissionFileError(path, f"{prefix}.sim_params",
                                    f"expected a table of NAME = number, got {show(params)}")
         out["sim_params"] = {k: float(v) for k, v in params.items()}
+    if "signing_key_file" in table:
+        out["signing_key_file"] = key_file_field(path, f"{prefix}.signing_key_file",
+                                                 table["signing_key_file"])
     return out

@@ -56,6 +56,7 @@ from gcs.mission._fields import (
 from gcs.mission.flight import (
     DEFAULT_ORIGIN,
     RunSpec,
+    check_shared_keys,
     parse_origin,
     parse_run,
     parse_vehicle_flight,
@@ -79,7 +80,7 @@ _VEHICLE_KEYS = {
     "id": f"an integer from 1 to {MAX_VEHICLE_ID}",
     "start": "[x_m, y_m], two finite numbers",
 }
-_VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params")
+_VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params", "signing_key_file")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,6 +92,8 @@ class VehicleSpec:
     #: the ground side's connection string; None: a free loopback port with --sim
     connection: str | None = None
     sim_params: dict[str, float] = field(default_factory=dict)
+    #: this vehicle's MAVLink signing key file, instead of [run]'s (gcs.mission.flight)
+    signing_key_file: Path | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -298,6 +301,7 @@ def load_mission(path: str | PathLike[str]) -> Mission:
     origin = (parse_origin(p, mission_table["origin"]) if "origin" in mission_table
               else DEFAULT_ORIGIN)
     run = parse_run(p, _table(p, data, "run"))
+    check_shared_keys(p, run, vehicles)
     network = (parse_network(p, data["network"], {v.id for v in vehicles})
                if "network" in data else None)
     zenoh = parse_zenoh(p, data.get("zenoh", {}))

@@ -4,7 +4,8 @@ Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, aborte
 mission origin) and ``"vehicle_runs"``: per vehicle its autopilot, final phase, error,
 end reason, detections and ``"link"`` statistics (messages in and out, setpoints sent
 and their mean rate during the search in mission time, command sends and retries,
-camera duplicates and recovered detections, malformed datagrams on its connection).
+camera duplicates and recovered detections, malformed datagrams on its connection,
+and ``"signing"``: null, or the key id and the signing verdicts on its frames).
 """
 
 from __future__ import annotations
@@ -55,7 +56,22 @@ def link_stats(agent, link, conn) -> dict:
         "connection_datagrams": conn.counters.datagrams,
         "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
         "adapter": agent.ap.stats(),
+        "signing": signing_stats(conn, link.sysid),
     }
+
+
+def signing_stats(conn, sysid: int) -> dict | None:
+    """MAVLink signing on this vehicle's connection (None: off): the key's id (a hash,
+    never the key), and what the vehicle sent by verdict (gcs.link.signing)."""
+    signer = conn.signer
+    if signer is None:
+        return None
+    c = signer.counters(sysid)
+    return {"key_id": signer.key.key_id, "link_id": signer.link_id, "signed_in": c.signed,
+            "untrusted": c.untrusted, "unsigned": c.unsigned, "bad_signature": c.bad_signature,
+            "replayed": c.replayed, "rejected": c.rejected,
+            "connection_signed_out": signer.signed_out, "connection_unsignable": signer.unsignable,
+            "timestamp_write_errors": signer.stamps.write_errors}
 
 
 def build_report(result) -> dict:

@@ -12,7 +12,8 @@ def render_markdown(result, r: dict) -> str:
              f"{r['working_time_s']:.1f} s; total path {r['total_path_length_m']:.1f} m",
              f"- origin (WGS84) {m.origin[0]:.6f}, {m.origin[1]:.6f}, {m.origin[2]:g} m; "
              f"speedup {result.speedup:g}; wall time {result.wall_s:.1f} s"
-             + ("; **aborted by the operator**" if result.aborted else ""), "",
+             + ("; **aborted by the operator**" if result.aborted else ""),
+             signing_line(r), "",
              "![map](map.png)", "", "## Vehicles", "",
              "| id | autopilot | end | path (m) | finish (s) | found | setpoints | retries "
              "| outcome |", "|---|---|---|---|---|---|---|---|---|"]
@@ -38,3 +39,15 @@ def render_markdown(result, r: dict) -> str:
               "`detections.geojson`, `paths.geojson` (WGS84), `vehicleN.tlog` (every MAVLink "
               "message sent and received).", ""]
     return "\n".join(lines)
+
+
+def signing_line(r: dict) -> str:
+    """Whether the links were signed (key ids only) and what was refused."""
+    runs = [v for v in r["vehicle_runs"] if v["link"].get("signing") is not None]
+    if not runs:
+        return "- MAVLink signing: off"
+    ids = sorted({v["link"]["signing"]["key_id"] for v in runs})
+    who = ", ".join(str(v["id"]) for v in runs)
+    refused = sum(v["link"]["signing"]["rejected"] for v in runs)
+    return (f"- MAVLink signing: on for vehicle(s) {who} (key id {', '.join(ids)}); "
+            f"{refused} frame(s) from them refused for a missing or wrong signature")
