@@ -81,15 +81,17 @@ class MavConnection:
                 log.exception("error handling %s from system %d", msg.get_type(),
                               msg.get_srcSystem())
 
-    def send(self, frame: bytes) -> None:
+    def send(self, frame: bytes) -> bool:
+        """Send one frame (signed first, with a signer); False if it could not be signed."""
         if self.signer is not None:
             signed = self.signer.sign(frame)
             if signed is None:
-                return
+                return False
             frame = signed
         self.counters.sent += 1
         if self.transport is not None:
             self.transport.send(frame)
+        return True
 
     def close(self) -> None:
         if self.transport is not None:

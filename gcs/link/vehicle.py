@@ -76,11 +76,13 @@ class VehicleLink:
         self.send_frame(frame)
 
     def send_frame(self, frame: bytes) -> None:
-        """A raw frame to the vehicle (also used to relay another client's frames)."""
+        """A raw frame to the vehicle (also used to relay another client's frames); one
+        the connection could not sign is neither sent nor logged."""
+        if self.conn.send(frame) is False:
+            return
         self.stats.tx_messages += 1
         if self.tlog is not None:
             self.tlog.write(frame)
-        self.conn.send(frame)
 
     async def heartbeat_loop(self) -> None:
         next_t = self.clock.now()

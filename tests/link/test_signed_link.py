@@ -103,3 +103,22 @@ def test_a_vehicle_that_does_not_sign_gets_a_preflight_timeout_that_says_so(tmp_
     assert text.startswith("vehicle 1: heartbeat: not within 30 s (signing: no correctly "
                            "signed frame from it, only 4 unsigned;")
     assert s.key.key_id in text and s.key.secret.hex() not in text and "\n" not in text
+
+
+def test_a_relayed_frame_that_cannot_be_signed_is_neither_sent_nor_logged(tmp_path):
+    """What a MAVSDK bridge relays goes out signed by our link, or not at all."""
+    s = signer(tmp_path)
+    clock = ManualClock()
+    conn = MavConnection("udpin:127.0.0.1:0", signer=s)
+    conn.transport = Capture()
+    tlog = TlogWriter(tmp_path / "v1.tlog", now=clock.now, epoch_s=NOW)
+    link = VehicleLink(conn=conn, sysid=1, clock=clock, tlog=tlog)
+    relayed = Codec(sysid=245, compid=190).encode(ARM)
+    link.send_frame(relayed)
+    link.send_frame(ARM.pack(M.MAVLink(None, srcSystem=245, srcComponent=190),
+                             force_mavlink1=True))
+    tlog.close()
+    (sent,) = conn.transport.frames
+    assert sent[:5] == relayed[:2] + bytes([relayed[2] | 1]) + relayed[3:5]  # its own seq, ids
+    assert sent[5] == 245 and s.unsignable == 1 and link.stats.tx_messages == 1
+    assert tlog.frames == 1

@@ -7,6 +7,14 @@ So there is one connection per vehicle (a serial radio cannot be opened twice), 
 tlog holds what both clients sent and received, and the camera detections, with their
 gap recovery, stay on our side.
 
+Signing: MAVSDK does not sign (not in the 4.1 we use; mavlink/MAVSDK#1060), so with a
+mission signing key *our link* signs for it: every frame MAVSDK hands us goes out
+through the link's connection, which signs it with the mission key, MAVSDK's own
+sysid and the connection's link id; a frame that cannot be signed (MAVLink 1, or a
+message our dialect does not know) is dropped and counted (``link.signing`` in
+report.json), never sent unsigned. MAVSDK only ever sees frames our link has already
+found correctly signed, with the signature block removed.
+
 MAVSDK sends its frames from its own threads; they are handed to the event loop with
 ``call_soon_threadsafe``. Frames addressed to another system (MAVSDK talks to every
 system it knows) are dropped here, so on a shared port it only reaches its vehicle.
