@@ -1,5 +1,7 @@
 """CI-sized smoke runs of the benchmarks, so they do not rot. No timing assertions."""
 
+import pytest
+
 from benchmarks import planner_step
 
 
@@ -61,3 +63,38 @@ def test_lossy_links_benchmark_runs(tmp_path, capsys):
     assert len(rows) == 5  # drop 0 and 0.5 at two latencies, drop 1 once
     assert "100% loss" in text and "50% drop + 0.2 s" in text
     assert png.stat().st_size > 0
+
+
+def test_sim_throughput_benchmark_runs(tmp_path):
+    from benchmarks import sim_throughput
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert sim_throughput.main(["--scenes", "tiny", "--missions-dir", str(tmp_path),
+                                "--repeats", "1", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| tiny | 3 |" in text and "speed-up" in text and "machine:" in text
+
+
+@pytest.mark.integration
+def test_full_stack_benchmark_runs(tmp_path):
+    from benchmarks import full_stack
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert full_stack.main(["--mission", str(tmp_path / "tiny.toml"), "--speedups", "10",
+                            "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.count("| 10 | ") == 4  # three vehicles' streams and the run's summary
+    assert "3/3" in text
+
+
+@pytest.mark.integration
+def test_scale_benchmark_runs(tmp_path):
+    from benchmarks import scale
+
+    out = tmp_path / "r.md"
+    assert scale.main(["--vehicles", "2", "--search-s", "10", "--map-m", "30",
+                       "--speedup", "10", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| 2 | 30 m | 2/2 |" in text

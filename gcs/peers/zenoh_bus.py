@@ -66,6 +66,9 @@ class BusStats:
     spoofed: int = 0
     emulated_lost: int = 0
     published: int = 0
+    #: payload bytes put and taken (own samples excluded), for traffic per vehicle
+    published_bytes: int = 0
+    received_bytes: int = 0
     last_error: str = ""
 
 
@@ -165,8 +168,10 @@ class ZenohPeerBus:
         if isinstance(msg, PeerState):
             with self._lock:
                 self._positions[msg.id] = np.asarray(msg.p_xy_m, dtype=np.float64)
-        self._publishers[topic(msg)].put(encode(msg))
+        data = encode(msg)
+        self._publishers[topic(msg)].put(data)
         self.stats.published += 1
+        self.stats.published_bytes += len(data)
 
     def drain(self, vehicle_id: int | None = None) -> list[Message]:
         """The messages from the others that have arrived by now (emulated arrival time)."""
@@ -204,6 +209,8 @@ class ZenohPeerBus:
         key_id = self._key_id(key)
         if key_id == self.cfg.vehicle_id:
             return
+        with self._lock:
+            self.stats.received_bytes += len(data)
         try:
             msg = decode(data, n_cells=self.cfg.n_cells)
         except PayloadError as e:

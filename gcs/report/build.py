@@ -1,6 +1,6 @@
 """report.json: the metrics schema (``gcs.metrics``) plus per-vehicle flight and link data.
 
-Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, aborted, the
+Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, peak RSS of the process, aborted, the
 mission origin) and ``"vehicle_runs"``: per vehicle its autopilot, final phase, error,
 end reason, detections and ``"link"`` statistics (messages in and out, setpoints sent
 and their mean rate during the search in mission time, command sends and retries,
@@ -11,6 +11,7 @@ and ``"signing"``: null, or the key id and the signing verdicts on its frames).
 from __future__ import annotations
 
 import json
+import resource
 
 from gcs.metrics import build_metrics, prior_rank_ideal
 from gcs.planner.belief import FoundTargets
@@ -112,6 +113,8 @@ def build_report(result) -> dict:
             "link": link_stats(a, link, conn),
         })
     metrics["run"] = {"speedup": result.speedup, "wall_s": result.wall_s,
+                      # this ground process's peak resident memory (Linux: kB -> MB)
+                      "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "aborted": result.aborted, "origin": list(m.origin),
                       "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
                       "search_start_tlog_s": result.search_start_tlog_s,
