@@ -21,7 +21,7 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -56,6 +56,9 @@ class AgentConfig:
     takeoff_timeout_s: float = 60.0
     land_timeout_s: float = 600.0
     link_lost_s: float = 5.0
+    #: peers run in other processes, each with its own mission clock (``gcs agent``):
+    #: their time stamps are moved onto this agent's clock (see ``Agent._on_my_clock``)
+    peers_elsewhere: bool = False
 
     def __post_init__(self) -> None:
         if not self.setpoint_hz >= 10.0:
@@ -119,6 +122,7 @@ class Agent:
         self._seq = 0
         self._last_local_t: float | None = None
         self._held: list = []
+        self._peer_offset: dict[int, float] = {}
         self._plan_task: asyncio.Future | None = None
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
@@ -344,7 +348,10 @@ class Agent:
         rec = self.record
         for vid in self.bus.vanished():  # its liveliness ended: the partition absorbs it
             self.searcher.forget(vid)
-        msgs = self._held + self.bus.drain(self.cfg.vehicle_id)
+        fresh = self.bus.drain(self.cfg.vehicle_id)
+        if self.cfg.peers_elsewhere:
+            fresh = [self._on_my_clock(m, t) for m in fresh]
+        msgs = self._held + fresh
         self._held = [m for m in msgs if m.t_s >= t - 1e-9]
         for msg in msgs:
             if msg.t_s >= t - 1e-9:
@@ -364,6 +371,25 @@ class Agent:
             summary = self.coverage.outgoing(t, self.searcher.belief)
             if summary is not None:
                 self.bus.publish(summary)
+
+    def _on_my_clock(self, msg, t: float):
+        """``msg`` with its time stamp on this agent's mission clock. An agent in another
+        process started its search clock at another instant, so the raw stamp is off by
+        that offset (seconds, as vehicles get ready one by one): a peer ahead would be
+        held back, one behind would look stale and leave the partition. The offset is
+        estimated per peer as the smallest age seen (offset plus the fastest delivery),
+        the classic one-way estimate, so corrected ages stay >= 0 and delayed messages
+        still look delayed."""
+        vid = msg.vehicle if isinstance(msg, (TargetReport, CoverageSummary)) else msg.id
+        age = t - msg.t_s
+        off = self._peer_offset.get(vid)
+        if off is None or age < off:
+            off = self._peer_offset[vid] = age
+        if isinstance(msg, CoverageSummary):
+            found = tuple(replace(d, t_s=d.t_s + self._peer_offset.get(d.vehicle, off))
+                          for d in msg.found)
+            return replace(msg, t_s=msg.t_s + off, found=found)
+        return replace(msg, t_s=msg.t_s + off)
 
     def _heard_found(self, key: int, t_s: float, vehicle: int) -> None:
         if vehicle == self.cfg.vehicle_id:

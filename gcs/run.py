@@ -245,7 +245,8 @@ class MissionRunner:
                                              self.speedup, log_path)
             cfg = AgentConfig(vehicle_id=v.id, search_alt_m=alt, time_budget_s=m.time_budget_s,
                               n_targets=n_targets, setpoint_hz=m.run.setpoint_hz,
-                              belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action)
+                              belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action,
+                              peers_elsewhere=self._peers_elsewhere())
             adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
             searcher = make_searcher(m, scene, v.id, self.fleet_mission)
             coverage = None if m.network is None else CoverageSync(
@@ -274,6 +275,11 @@ class MissionRunner:
         except SigningKeyError as e:
             raise MissionFileError(self.mission.path, field, str(e)) from None
         return LinkSigner(key, self._stamps[where], link_id=min(link_id, 255))
+
+    def _peers_elsewhere(self) -> bool:
+        """Whether some of the fleet is flown by other processes (``gcs agent``)."""
+        mine = {v.id for v in self.mission.vehicles}
+        return any(v.id not in mine for v in (self.fleet_mission or self.mission).vehicles)
 
     async def _fly(self, result: RunResult) -> None:
         agents = result.agents

@@ -1,9 +1,9 @@
 """report.json: the metrics schema (``gcs.metrics``) plus per-vehicle flight and link data.
 
-Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, peak RSS of the process, aborted, the
-mission origin) and ``"vehicle_runs"``: per vehicle its autopilot, final phase, error,
-end reason, detections and ``"link"`` statistics (messages in and out, setpoints sent
-and their mean rate during the search in mission time, command sends and retries,
+Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, peak RSS of the
+process, aborted, the mission origin) and ``"vehicle_runs"``: per vehicle its autopilot,
+final phase, error, end reason, detections and ``"link"`` statistics (messages in and
+out, setpoints sent and their mean rate during the search in mission time, command sends and retries,
 camera duplicates and recovered detections, malformed datagrams on its connection,
 and ``"signing"``: null, or the key id and the signing verdicts on its frames).
 """
