@@ -65,6 +65,10 @@ class AgentConfig:
             raise ValueError(f"setpoint_hz must be at least 10, got {self.setpoint_hz}")
 
 
+class VehicleLost(ConnectionError):
+    """The vehicle's heartbeat stopped: the link (or the vehicle) is gone."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class OwnDetection:
     key: int
@@ -100,6 +104,8 @@ class AgentRecord:
     setpoints_kept_in: int = 0
     #: peers' coverage summaries merged into the belief (gcs.peers.crdt)
     coverage_merged: int = 0
+    #: the vehicle's heartbeat stopped mid-flight: its own failsafe has it now
+    lost: bool = False
 
 
 class Agent:
@@ -161,6 +167,7 @@ class Agent:
                 with contextlib.suppress(Exception):
                     await self.ap.link.wait_for("status text", lambda s: s.last_text != before,
                                                 1.0)
+            rec.lost = isinstance(e, VehicleLost)
             rec.error = f"{rec.phase}: {e}" + _text_hint(self.ap.state.last_text)
             log.warning("vehicle %d: %s", self.cfg.vehicle_id, rec.error)
         finally:
@@ -176,6 +183,11 @@ class Agent:
     async def _come_home(self, stream: asyncio.Task | None) -> None:
         rec = self.record
         s = self.ap.state
+        if rec.lost:  # nothing to command over a dead link
+            if stream is not None:
+                stream.cancel()
+            rec.phase = "lost"
+            return
         if not s.armed and (s.on_ground or rec.phase in ("connecting", "preflight")):
             if stream is not None:
                 stream.cancel()
@@ -293,7 +305,8 @@ class Agent:
         if rec.idle_since_s is not None and t - rec.idle_since_s >= cfg.idle_end_s:
             return "nothing left to search"
         if s.heartbeat_t_s is not None and self.clock.now() - s.heartbeat_t_s > cfg.link_lost_s:
-            raise ConnectionError(f"no heartbeat for {cfg.link_lost_s:g} s")
+            raise VehicleLost(f"no heartbeat for {cfg.link_lost_s:g} s; the vehicle's own "
+                              "failsafe has it (lost)")
         if self.ap.in_control(s):
             self._out_of_control_t = None
         elif self._out_of_control_t is None:

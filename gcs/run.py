@@ -41,6 +41,7 @@ from gcs.link.transport import parse_udp
 from gcs.link.vehicle import VehicleLink
 from gcs.mission import Mission, MissionFileError, Scene, save_scene
 from gcs.mission.flight import vehicle_key_file
+from gcs.mission.network import NetworkSpec
 from gcs.peers.crdt import CoverageSync
 from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
@@ -117,10 +118,14 @@ def make_searcher(mission: Mission, scene: Scene, vehicle_id: int,
     starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in everyone}
     ctx = PlannerContext(grid=scene.grid, settings=settings, vehicle_id=vehicle_id, prior=prior,
                          fleet=fleet, starts_xy_m=starts)
+    # a live peer that goes silent (its vehicle-sim died, its link dropped, its agent
+    # failed) leaves the partition after peer_timeout_s, so the others absorb its region
+    net = mission.network or NetworkSpec()
     return Searcher(vehicle_id=vehicle_id, grid=scene.grid, prior=prior,
                     planner=make_planner(settings.planner, ctx),
                     sensor_side_m=settings.sensor_side_m, replan_period_s=settings.step_s,
-                    detection_probability=settings.detection_probability, timer=perf_timer)
+                    detection_probability=settings.detection_probability, timer=perf_timer,
+                    peer_timeout_s=net.peer_timeout_s, extrapolate_max_s=net.extrapolate_max_s)
 
 
 def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: float,

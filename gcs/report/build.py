@@ -2,10 +2,11 @@
 
 Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, peak RSS of the
 process, aborted, the mission origin) and ``"vehicle_runs"``: per vehicle its autopilot,
-final phase, error, end reason, detections and ``"link"`` statistics (messages in and
-out, setpoints sent and their mean rate during the search in mission time, command sends and retries,
-camera duplicates and recovered detections, malformed datagrams on its connection,
-and ``"signing"``: null, or the key id and the signing verdicts on its frames).
+final phase, error, end reason, whether it was lost (its heartbeat stopped), detections
+and ``"link"`` statistics (messages in and out, setpoints sent and their mean rate
+during the search in mission time, command sends and retries, camera duplicates and
+recovered detections, malformed datagrams on its connection, and ``"signing"``: null,
+or the key id and the signing verdicts on its frames).
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def build_report(result) -> dict:
         rec = a.record
         runs.append({
             "id": rec.vehicle_id, "autopilot": rec.autopilot, "phase": rec.phase,
-            "error": rec.error, "end_reason": rec.end_reason,
+            "error": rec.error, "end_reason": rec.end_reason, "lost": rec.lost,
             "armed_at_end": link.state.armed, "landed_at_end": link.state.on_ground,
             "detections": [{"target": d.key, "t_s": d.t_s, "x_m": d.x_m, "y_m": d.y_m,
                             "lat_deg": d.lat_deg, "lon_deg": d.lon_deg, "label": d.label}

@@ -23,6 +23,8 @@ def render_markdown(result, r: dict) -> str:
         ln = v["link"]
         land = "landed, disarmed" if v["landed_at_end"] and not v["armed_at_end"] else "**not " \
             "landed/disarmed**"
+        if v.get("lost"):
+            land = "**lost** (link gone; its failsafe has it)"
         lines.append(f"| {v['id']} | {v['autopilot']} | {land} | {met['path_length_m']:.1f} | "
                      f"{met['finish_time_s']:.1f} | {len(v['detections'])} | "
                      f"{ln['setpoints_sent']} | {ln['command_retries']} | "
