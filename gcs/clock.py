@@ -25,10 +25,12 @@ class Clock(Protocol):
 
 
 class WallClock:
-    """Monotonic wall time in seconds since this clock was made."""
+    """Monotonic wall time in seconds since this clock was made, or since the Unix time
+    ``origin_unix_s`` (a restarted ground service continues its mission clock)."""
 
-    def __init__(self) -> None:
-        self._t0 = time.monotonic()
+    def __init__(self, origin_unix_s: float | None = None) -> None:
+        self._t0 = _monotonic_origin(origin_unix_s)
+        self.origin_unix_s = _unix_origin(origin_unix_s)
 
     def now(self) -> float:
         return time.monotonic() - self._t0
@@ -40,13 +42,15 @@ class WallClock:
 
 
 class ScaledClock:
-    """Wall time running ``speedup`` times faster than real time."""
+    """Wall time running ``speedup`` times faster than real time, from now or from the
+    Unix time ``origin_unix_s`` (clock 0 was then: a resumed mission's clock continues)."""
 
-    def __init__(self, speedup: float) -> None:
+    def __init__(self, speedup: float, origin_unix_s: float | None = None) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup must be positive, got {speedup}")
         self.speedup = float(speedup)
-        self._t0 = time.monotonic()
+        self._t0 = _monotonic_origin(origin_unix_s)
+        self.origin_unix_s = _unix_origin(origin_unix_s)
 
     def now(self) -> float:
         return (time.monotonic() - self._t0) * self.speedup
@@ -55,6 +59,27 @@ class ScaledClock:
         delay = (t_s - self.now()) / self.speedup
         if delay > 0:
             await asyncio.sleep(delay)
+
+
+def _monotonic_origin(origin_unix_s: float | None) -> float:
+    """The monotonic time at which a clock started at ``origin_unix_s`` read 0."""
+    now = time.monotonic()
+    if origin_unix_s is None:
+        return now
+    return now - (time.time() - origin_unix_s)
+
+
+def _unix_origin(origin_unix_s: float | None) -> float:
+    return time.time() if origin_unix_s is None else float(origin_unix_s)
+
+
+def clock_origin_unix_s(clock: Clock, speedup: float = 1.0) -> float:
+    """The Unix time at which ``clock`` read 0 (for clocks that do not know it: now minus
+    the clock's reading, at ``speedup`` clock seconds per wall second)."""
+    origin = getattr(clock, "origin_unix_s", None)
+    if origin is not None:
+        return float(origin)
+    return time.time() - clock.now() / speedup
 
 
 class ManualClock:
