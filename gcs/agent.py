@@ -29,6 +29,7 @@ from gcs.clock import Clock
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.camera import CameraDetection
+from gcs.link.codec import M
 from gcs.link.commands import CommandRejected
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
@@ -125,6 +126,10 @@ class Agent:
         self._keep_in = KeepIn.of_grid(searcher.belief.grid, KEEP_IN_MARGIN_M)
         #: the coverage/detection CRDT shared with the peers (missions with [network])
         self.coverage = coverage
+        #: a resumed mission (gcs.resume): re-enter the flight where the vehicle is
+        self.resuming = False
+        #: called with (agent, detection, camera report) for every new detection
+        self.on_detection: Callable[[Agent, OwnDetection, CameraDetection], None] | None = None
 
     # ----- the whole flight --------------------------------------------------------
     async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
@@ -135,13 +140,16 @@ class Agent:
         try:
             await self.ap.start()
             rec.phase = "preflight"
-            s = await self.ap.preflight()
-            self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
-            rec.phase = "takeoff"
-            await self.ap.takeoff(self.cfg.search_alt_m)
-            self._hold_here()
-            stream = asyncio.ensure_future(self._stream())
-            await self.ap.start_offboard()
+            if self.resuming:
+                stream = await self._reenter()
+            else:
+                s = await self.ap.preflight()
+                self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
+                rec.phase = "takeoff"
+                await self.ap.takeoff(self.cfg.search_alt_m)
+                self._hold_here()
+                stream = asyncio.ensure_future(self._stream())
+                await self.ap.start_offboard()
             rec.phase = "ready"
             self.ready.set()
             await _first(start.wait(), abort.wait())
@@ -151,6 +159,9 @@ class Agent:
         except asyncio.CancelledError:
             rec.error = rec.error or "cancelled"
             raise
+        except StayedHome as e:  # resumed, found landed with too little battery
+            rec.end_reason = str(e)
+            log.warning("vehicle %d: %s", self.cfg.vehicle_id, e)
         except Exception as e:  # noqa: BLE001 - reported, and the others fly on
             if isinstance(e, CommandRejected | AdapterError):  # a STATUSTEXT follows the ACK
                 before = self.ap.state.last_text
@@ -168,6 +179,35 @@ class Agent:
                 with contextlib.suppress(Exception):
                     await self.ap.close()
         return rec
+
+    async def _reenter(self) -> asyncio.Task:
+        """A resumed ground service takes the vehicle back where it is. Airborne (PX4
+        holds once our setpoints stop; ArduPilot holds its last position target): hold
+        setpoints here, at the search altitude, then take control again. Landed and
+        disarmed (say RTL completed): take off again, unless the battery is below the
+        mission's minimum (:class:`StayedHome`). Returns the hold stream."""
+        link, cfg, wait_s = self.ap.link, self.cfg, self.ap.timeout_s
+        await link.wait_for("heartbeat", lambda s: s.heartbeat_t_s is not None, wait_s)
+        await link.wait_for("valid position", lambda s: s.position_valid, wait_s)
+        await link.wait_for("home position and local origin",
+                            lambda s: s.home_wgs84 is not None and s.origin_wgs84 is not None,
+                            wait_s)
+        s = await link.wait_for("battery and landed state",
+                                lambda s: s.battery_fraction is not None
+                                and s.landed_state != M.MAV_LANDED_STATE_UNDEFINED, wait_s)
+        self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
+        if s.on_ground:
+            if s.armed:
+                s = await self.ap.wait_landed_disarmed(cfg.land_timeout_s)
+            if s.battery_fraction < self.ap.min_battery:
+                raise StayedHome(f"stayed home: landed with battery {s.battery_fraction:.0%}, "
+                                 f"below the mission's minimum {self.ap.min_battery:.0%}")
+            self.record.phase = "takeoff"
+            await self.ap.takeoff(cfg.search_alt_m)
+        self._hold_here()
+        stream = asyncio.ensure_future(self._stream())
+        await self.ap.resume_control()
+        return stream
 
     async def _come_home(self, stream: asyncio.Task | None) -> None:
         rec = self.record
@@ -388,8 +428,14 @@ class Agent:
             rec.detections.append(OwnDetection(key=key, t_s=t, path_length_m=rec.path_m, x_m=x,
                                                y_m=y, lat_deg=det.lat_deg, lon_deg=det.lon_deg,
                                                label=det.label))
+            if self.on_detection is not None:  # the journal: durable before it is told on
+                self.on_detection(self, rec.detections[-1], det)
             self.bus.publish(TargetReport(vehicle=self.cfg.vehicle_id, key=key, t_s=t, x_m=x,
                                           y_m=y))
+
+
+class StayedHome(Exception):
+    """A resumed vehicle found landed that should not take off again; the text says why."""
 
 
 async def _first(*aws) -> None:

@@ -14,6 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from gcs.clock import perf_timer
+from gcs.journal import JournalError
 from gcs.metrics import write_json
 from gcs.mission import (
     GeneratorParamError,
@@ -43,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (MissionFileError, SceneFileError, GeneratorParamError, UsageError,
-            RunUsageError, MonitorUsageError) as exc:
+            RunUsageError, MonitorUsageError, JournalError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except PeerBusError as exc:  # not bad input: the network refused (exit 1)
@@ -79,11 +80,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="rebuild results.md and the figures from OUT/runs without flying")
     b.set_defaults(func=cmd_bench)
     r = sub.add_parser("run", help="fly a mission over MAVLink (one agent per vehicle)")
-    r.add_argument("mission", type=Path, help="mission file (TOML)")
+    r.add_argument("mission", type=Path, nargs="?", help="mission file (TOML)")
     r.add_argument("--sim", action="store_true", help="start one vehicle-sim per vehicle")
-    r.add_argument("--speedup", type=float, default=1.0,
+    r.add_argument("--speedup", type=float, default=None,
                    help="with --sim: simulated seconds per wall second (default 1)")
     r.add_argument("--out", type=Path, help="report folder (default out/<mission name>)")
+    r.add_argument("--resume", type=Path, metavar="DIR",
+                   help="restart a killed mission from DIR/journal.jsonl (no MISSION; --sim "
+                        "and --speedup come from the journal)")
     r.set_defaults(func=cmd_run)
     g = sub.add_parser("agent", help="fly one vehicle of a mission (no peers)")
     g.add_argument("--mission", type=Path, required=True, help="mission file (TOML)")

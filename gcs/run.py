@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from gcs.agent import Agent, AgentConfig
-from gcs.clock import Clock, ScaledClock, WallClock, perf_timer, unix_time_s
+from gcs.clock import Clock, ScaledClock, WallClock, clock_origin_unix_s, perf_timer
 from gcs.geo import GeoOrigin
+from gcs.journal import JOURNAL_NAME, JournalWriter
 from gcs.link.adapters import make_adapter
 from gcs.link.camera import CameraDetection
 from gcs.link.connection import MavConnection
@@ -39,6 +40,8 @@ from gcs.peers.crdt import CoverageSync
 from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
+from gcs.recorder import JournalRecorder, start_record
+from gcs.resume import ResumePlan, restore_agent, stop_pids
 from gcs.searcher import Searcher
 
 READY_TIMEOUT_S = 120.0
@@ -60,6 +63,9 @@ class RunResult:
     speedup: float = 1.0
     #: tlog time stamp (Unix seconds on the mission clock) of the search start, t = 0
     search_start_tlog_s: float | None = None
+    #: clock times at which the mission was resumed from its journal (gcs.resume)
+    resumed_clock_s: list[float] = field(default_factory=list)
+    search_start_clock_s: float | None = None
 
 
 def target_key_for(scene: Scene):
@@ -86,6 +92,15 @@ def target_key_for(scene: Scene):
 def ground_connections(mission: Mission) -> dict[int, str]:
     """Each vehicle's ground-side connection string (free loopback port if unset)."""
     return {v.id: v.connection or "udpin:127.0.0.1:0" for v in mission.vehicles}
+
+
+def bound_connection(text: str, conn: MavConnection) -> str:
+    """``text`` with a port 0 replaced by the port the socket actually bound (journaled:
+    a resumed ground service binds the same one, where the simulators keep sending)."""
+    spec = parse_udp(text)
+    if spec is None or spec.mode != "udpin" or spec.port != 0:
+        return text
+    return f"udpin:{spec.host}:{conn.transport.bound[1]}"
 
 
 def sim_connect_string(ground: str, bound_port: int) -> str:
@@ -149,12 +164,17 @@ def stop_sims(procs: dict[int, subprocess.Popen], timeout_s: float = SIM_STOP_TI
 class MissionRunner:
     def __init__(self, mission: Mission, scene: Scene, *, out_dir: Path, sim: bool,
                  speedup: float = 1.0, clock: Clock | None = None, progress=None,
-                 gcs_sysid: int = 255, fleet_mission: Mission | None = None) -> None:
+                 gcs_sysid: int = 255, fleet_mission: Mission | None = None,
+                 resume: ResumePlan | None = None) -> None:
         self.mission, self.scene, self.out_dir = mission, scene, out_dir
         #: the whole mission when this runner flies only some of its vehicles (gcs agent)
         self.fleet_mission = fleet_mission
         self.sim, self.speedup = sim, speedup
-        self.clock = clock or (ScaledClock(speedup) if speedup != 1 else WallClock())
+        #: a mission taken over from its journal (gcs run --resume): its clock continues
+        self.resume = resume
+        origin = resume.origin_unix_s if resume is not None else None
+        self.clock = clock or (ScaledClock(speedup, origin) if speedup != 1
+                               else WallClock(origin))
         self.progress = progress
         self.gcs_sysid = gcs_sysid
         self.abort = asyncio.Event()
@@ -183,12 +203,17 @@ class MissionRunner:
         self._tasks: list[asyncio.Task] = []
         result = RunResult(mission=m, scene=self.scene, agents=[], links={}, connections={},
                            out_dir=self.out_dir, speedup=self.speedup)
+        self.recorder = self._journal()
         try:
             with peer_buses(m, self.clock) as self._buses:
                 await self._open(result)
                 await self._fly(result)
+            self.recorder.end(aborted=self.abort.is_set())
         finally:
             stop_sims(self.procs)
+            if self.resume is not None and self.sim:  # not our children: by PID
+                stop_pids(self.resume.sim_pids)
+            self.recorder.close()
             result.sim_exit_codes = {k: p.returncode for k, p in self.procs.items()}
             for link in result.links.values():
                 link.close()
@@ -203,13 +228,26 @@ class MissionRunner:
         result.wall_s = perf_timer() - wall0
         return result
 
+    def _journal(self) -> JournalRecorder:
+        """The journal (gcs.journal): a new one, or a resumed one cut after its last good
+        record (a torn tail, already reported, is dropped before anything is appended)."""
+        path = self.out_dir / JOURNAL_NAME
+        if self.resume is None:
+            path.unlink(missing_ok=True)
+            writer = JournalWriter(path)
+        else:
+            writer = JournalWriter(path, truncate_to=self.resume.read.good_bytes)
+        return JournalRecorder(writer, self.clock,
+                               snapshot_period_s=self.mission.run.snapshot_period_s)
+
     async def _open(self, result: RunResult) -> None:
         m, scene = self.mission, self.scene
         scene_path = self.out_dir / "scene.npz"
-        if self.sim:
+        resume = self.resume
+        if self.sim and resume is None:
             save_scene(scene, scene_path)
-        grounds = ground_connections(m)
-        epoch = unix_time_s()
+        grounds = ground_connections(m) if resume is None else resume.connections
+        epoch = clock_origin_unix_s(self.clock, self.speedup)
         self._epoch = epoch
         geo = GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2])
         key = target_key_for(scene)
@@ -221,11 +259,11 @@ class MissionRunner:
             conn = result.connections[text] if shared else await MavConnection(text).open()
             result.connections[text if v.connection else f"{text}#{v.id}"] = conn
             tlog = TlogWriter(self.out_dir / f"vehicle{v.id}.tlog", now=self.clock.now,
-                              epoch_s=epoch)
+                              epoch_s=epoch, append=resume is not None)
             link = VehicleLink(conn=conn, sysid=v.id, clock=self.clock, gcs_sysid=self.gcs_sysid,
                                tlog=tlog)
             result.links[v.id] = link
-            if self.sim:
+            if self.sim and resume is None:
                 port = conn.transport.bound[1] if hasattr(conn.transport, "bound") else 0
                 log_path = self.out_dir / f"vehicle-sim{v.id}.log"
                 result.sim_logs[v.id] = log_path
@@ -243,11 +281,35 @@ class MissionRunner:
             result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
                                        bus=self._buses[v.id], clock=self.clock,
                                        target_key=key, coverage=coverage))
+            if resume is not None:
+                restore_agent(result.agents[-1], link, resume)
+            self.recorder.watch(result.agents[-1], link)
+        self._journal_opened(result, grounds)
+
+    def _journal_opened(self, result: RunResult, grounds: dict[int, str]) -> None:
+        """``start`` (the mission, clock, bound ports, PIDs), or ``resume`` and a snapshot
+        of what was restored (every vehicle's belief equal to the journal's last)."""
+        rec, resume = self.recorder, self.resume
+        if resume is None:
+            links = result.links
+            bound = {vid: bound_connection(text, links[vid].conn) for vid, text in grounds.items()}
+            fleet = [v.id for v in (self.fleet_mission or self.mission).vehicles]
+            rec.append(start_record(
+                mission=self.mission, out_dir=self.out_dir, origin_unix_s=self._epoch,
+                speedup=self.speedup, sim=self.sim, connections=bound,
+                sim_pids={vid: p.pid for vid, p in self.procs.items()}, fleet_ids=fleet),
+                sync=True)
+            return
+        result.resumed_clock_s = [*resume.resumes_clock_s, self.clock.now()]
+        rec.append({"kind": "resume", "connections": {str(k): v for k, v in grounds.items()},
+                    "t0_clock_s": resume.t0_clock_s}, sync=True)
+        rec.snapshot("resume")
 
     async def _fly(self, result: RunResult) -> None:
         agents = result.agents
         self._tasks = [asyncio.ensure_future(a.run(self.start, self.abort)) for a in agents]
         watch = asyncio.ensure_future(self._watch(result))
+        journal = asyncio.ensure_future(self.recorder.loop())
         try:
             ready = asyncio.gather(*(a.ready.wait() for a in agents))
             with contextlib.suppress(TimeoutError):
@@ -255,13 +317,20 @@ class MissionRunner:
 
                 await with_deadline(self.clock, ready, self.clock.now() + READY_TIMEOUT_S)
             t0 = self.clock.now()
+            if self.resume is not None and self.resume.t0_clock_s is not None:
+                t0 = self.resume.t0_clock_s  # the search goes on: mission time continues
+                self.recorder.t0_clock_s = t0
+            else:
+                self.recorder.search(t0)
             result.search_start_tlog_s = self._epoch + t0
+            result.search_start_clock_s = t0
             for a in agents:
                 a.start_time(t0)
             self.start.set()
             await asyncio.gather(*self._tasks, return_exceptions=True)
         finally:
             watch.cancel()
+            journal.cancel()
             for task in self._tasks:
                 task.cancel()
             if self.progress is not None:

@@ -75,6 +75,8 @@ class CommandSender:
         self.sent = 0
         self.retries = 0
         self.acks_unmatched = 0
+        #: called once per command sent (not per retry) with (command, params, component)
+        self.on_send: Callable[[int, list[float], int], None] | None = None
 
     def on_ack(self, msg: M.MAVLink_message) -> bool:
         """Resolve the pending command this ACK answers; False if it answers none."""
@@ -93,6 +95,8 @@ class CommandSender:
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         if len(p) != 7 or attempts < 1:
             raise ValueError("a command has at most 7 params and needs at least one attempt")
+        if self.on_send is not None:
+            self.on_send(command, p, component)
         key = (component, command)
         lock = self._locks.setdefault(key, asyncio.Lock())
         async with lock:

@@ -15,10 +15,12 @@ from typing import BinaryIO
 
 
 class TlogWriter:
-    def __init__(self, path: Path, *, now: Callable[[], float], epoch_s: float) -> None:
+    def __init__(self, path: Path, *, now: Callable[[], float], epoch_s: float,
+                 append: bool = False) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self._f: BinaryIO | None = open(path, "wb")  # noqa: SIM115 - closed in close()
+        # append: a resumed mission continues its tlogs
+        self._f: BinaryIO | None = open(path, "ab" if append else "wb")  # noqa: SIM115
         self._now = now
         self._epoch_s = epoch_s
         self.frames = 0

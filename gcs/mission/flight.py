@@ -12,6 +12,7 @@ altitude_margin_m = 0.1                 # flown above h, so the camera sees a li
 belief_epsilon = 1e-4                   # end when less belief than this is left
 end_action = "rtl"                      # or "land"
 min_battery = 0.3                       # preflight: refuse below this charge fraction
+snapshot_period_s = 10.0                # journal: belief snapshot every this much mission time
 
 [[vehicles]]
 autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
@@ -39,7 +40,7 @@ AUTOPILOTS = ("px4", "ardupilot", "mavsdk")
 END_ACTIONS = ("rtl", "land")
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 RUN_KEYS = ("setpoint_hz", "camera_fov_deg", "altitude_margin_m", "belief_epsilon",
-            "end_action", "min_battery")
+            "end_action", "min_battery", "snapshot_period_s")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +51,8 @@ class RunSpec:
     belief_epsilon: float = 1e-4
     end_action: str = "rtl"
     min_battery: float = 0.3
+    #: the journal's belief snapshots (gcs.resume): this often, in mission seconds
+    snapshot_period_s: float = 10.0
 
     def search_alt_m(self, sensor_side_m: float) -> float:
         """h from side = 2 h tan(fov / 2), plus the margin."""
@@ -81,6 +84,8 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
         "altitude_margin_m": ("a number of metres from 0 to 10", lambda v: 0 <= v <= 10),
         "belief_epsilon": ("a number in [0, 1)", lambda v: 0 <= v < 1),
         "min_battery": ("a charge fraction in [0, 1]", lambda v: 0 <= v <= 1),
+        "snapshot_period_s": ("a number of seconds in [0.5, 3600]",
+                              lambda v: 0.5 <= v <= 3600),
     }
     for key, (expected, ok) in checks.items():
         if key in table:

@@ -78,6 +78,19 @@ class Belief:
                             int(cols.min()), int(cols.max()) + 1))
         return removed
 
+    def restore(self, values: np.ndarray, observed: np.ndarray | None = None) -> None:
+        """Set the belief to ``values`` (a snapshot of :attr:`values`, from a journal):
+        exactly those values, the running total recomputed, the whole map dirty."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != self.values.shape:
+            raise ValueError(f"snapshot shape {values.shape} does not match the belief "
+                             f"{self.values.shape}")
+        self.values[...] = values  # in place: whoever holds the array sees the snapshot
+        if observed is not None:
+            self.observed[...] = np.asarray(observed, dtype=bool).reshape(self.values.shape)
+        self._removed = 1.0 - float(self.values.sum())
+        self._dirty = [(0, self.values.shape[0], 0, self.values.shape[1])]
+
     def mass(self, mask: np.ndarray | None = None) -> float:
         """Belief left, in the whole map or within ``mask`` (a full sum)."""
         return float(self.values.sum() if mask is None else self.values[mask].sum())

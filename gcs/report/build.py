@@ -99,9 +99,18 @@ def build_report(result) -> dict:
                       "aborted": result.aborted, "origin": list(m.origin),
                       "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
                       "search_start_tlog_s": result.search_start_tlog_s,
-                      "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()}}
+                      "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()},
+                      "resumed": resumed_at(result)}
     metrics["vehicle_runs"] = runs
     return metrics
+
+
+def resumed_at(result) -> list[dict]:
+    """When the ground service was restarted from its journal (gcs run --resume): mission
+    clock time and search time (None if the search had not started yet)."""
+    t0 = getattr(result, "search_start_clock_s", None)
+    return [{"clock_s": c, "t_s": None if t0 is None else c - t0}
+            for c in getattr(result, "resumed_clock_s", [])]
 
 
 def a_start(m, agent) -> tuple[float, float]:

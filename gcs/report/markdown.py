@@ -12,7 +12,11 @@ def render_markdown(result, r: dict) -> str:
              f"{r['working_time_s']:.1f} s; total path {r['total_path_length_m']:.1f} m",
              f"- origin (WGS84) {m.origin[0]:.6f}, {m.origin[1]:.6f}, {m.origin[2]:g} m; "
              f"speedup {result.speedup:g}; wall time {result.wall_s:.1f} s"
-             + ("; **aborted by the operator**" if result.aborted else ""), "",
+             + ("; **aborted by the operator**" if result.aborted else ""),
+             *(f"- **resumed** from the journal at t = {x['t_s']:.1f} s (the ground service "
+               "was restarted; detections before and after are both here)"
+               if x["t_s"] is not None else "- **resumed** from the journal before the search"
+               for x in r["run"].get("resumed", [])), "",
              "![map](map.png)", "", "## Vehicles", "",
              "| id | autopilot | end | path (m) | finish (s) | found | setpoints | retries "
              "| outcome |", "|---|---|---|---|---|---|---|---|---|"]

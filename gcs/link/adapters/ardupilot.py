@@ -26,6 +26,13 @@ class ArduPilotAdapter(Autopilot):
     async def start_offboard(self) -> None:
         """Already in GUIDED: setpoints are flown as they arrive."""
 
+    async def resume_control(self) -> None:
+        """GUIDED again if a failsafe (or a pilot) changed the mode while we were away."""
+        if self.state.custom_mode != GUIDED:
+            await self.link.command(M.MAV_CMD_DO_SET_MODE,
+                                    (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED))
+            await self.link.wait_for("GUIDED mode", lambda s: s.custom_mode == GUIDED, 5.0)
+
     def in_control(self, s: VehicleTelemetry) -> bool:
         return s.armed and s.custom_mode == GUIDED
 

@@ -80,6 +80,11 @@ class Autopilot:
         """Hand control to the setpoint stream (which must already be running)."""
         raise NotImplementedError
 
+    async def resume_control(self) -> None:
+        """Take control back of a vehicle already flying (a resumed ground service), with
+        the setpoint stream running; default: as :meth:`start_offboard`."""
+        await self.start_offboard()
+
     def send_setpoint(self, p_ned: Sequence[float], v_ned: Sequence[float],
                       a_ned: Sequence[float]) -> None:
         self.link.send_setpoint(p_ned, v_ned, a_ned)

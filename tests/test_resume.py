@@ -1,0 +1,143 @@
+"""Acceptance: a ``gcs run`` SIGKILLed mid-search is resumed with ``gcs run --resume`` on
+real processes (integration): the vehicle-sim processes fly on (PX4 holds once the
+setpoints stop), the resumed ground service reconnects on the same ports, restores the
+belief and the detections from the journal, and finishes the mission."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.journal import decode_array, read_journal
+from gcs.resume import sim_alive
+from tests.test_run import ROOT, child_env, two_vehicle_mission
+
+pytestmark = pytest.mark.integration
+# two vehicle-sims and the ground share 2 cores with whatever else runs: at speedup 10 a
+# 0.1 s stall trips PX4's 1 s setpoint-loss failsafe, so this flies at 5
+SPEEDUP = 5
+#: the ground is killed once the search has run this long (mission s) and found something
+KILL_AFTER_S = 60.0
+
+
+def bigger_scene(path: Path) -> Path:
+    """The helper's mission on a 70 m x 50 m map with 6 targets: about 300 s of search,
+    so the kill comes with targets found and targets left."""
+    text = path.read_text()
+    for old, new in (("seed = 3", "seed = 5"), ("width_m = 40.0", "width_m = 70.0"),
+                     ("height_m = 30.0", "height_m = 50.0"), ("n_blobs = 2", "n_blobs = 3"),
+                     ("n_targets = 3", "n_targets = 6"), ("start = [10.0, 2.5]",
+                                                          "start = [20.0, 2.5]"),
+                     ("start = [30.0, 2.5]", "start = [50.0, 2.5]")):
+        assert old in text
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
+
+
+def wait_for_journal(path: Path, proc: subprocess.Popen, timeout_s: float) -> list[dict]:
+    """Poll the journal (bounded) until it shows a detection and KILL_AFTER_S of search."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "gcs run ended before it was killed"
+        if path.exists():
+            records = read_journal(path).records
+            search = [r for r in records if r["kind"] == "search"]
+            if not search:
+                time.sleep(0.2)
+                continue
+            found = any(r["kind"] == "detection" for r in records)
+            if found and records[-1]["clock_s"] - search[0]["t0_clock_s"] >= KILL_AFTER_S:
+                return records
+        time.sleep(0.2)
+    raise AssertionError("no detection in the journal in time")
+
+
+def flown_over(samples: list, cleared: np.ndarray) -> float:
+    """The share of these path samples (t, x, y) over cells in ``cleared``."""
+    rows, cols = cleared.shape
+    over = [cleared[min(int(y), rows - 1), min(int(x), cols - 1)] for _, x, y in samples]
+    return float(np.mean(over))
+
+
+def test_a_sigkilled_ground_service_is_resumed_and_the_mission_completes(tmp_path):
+    mission = bigger_scene(two_vehicle_mission(tmp_path / "resume.toml", "resume",
+                                               budget_s=1500.0))
+    out = tmp_path / "out"
+    journal = out / "journal.jsonl"
+    with (tmp_path / "first.log").open("w") as log:
+        first = subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim", "--speedup",
+             str(SPEEDUP), "--out", str(out)], stdout=log, stderr=subprocess.STDOUT,
+            env=child_env(), cwd=ROOT)
+    try:
+        wait_for_journal(journal, first, timeout_s=240)
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=10)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    before = read_journal(journal).records
+    (start,) = [r for r in before if r["kind"] == "start"]
+    pids = {int(k): v for k, v in start["sim_pids"].items()}
+    try:
+        assert len(pids) == 2 and all(sim_alive(pid, vid) for vid, pid in pids.items()), \
+            "the simulators must survive the ground's SIGKILL"
+        found_before = [(r["vehicle"], r["target"], r["t_s"]) for r in before
+                        if r["kind"] == "detection"]
+        n_targets = 6
+        assert 1 <= len(found_before) < n_targets
+        resumed = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--resume", str(out)],
+                                 capture_output=True, text=True, timeout=400, env=child_env(),
+                                 cwd=ROOT)
+    finally:
+        for vid, pid in pids.items():  # never leave a simulator behind, whatever failed
+            if sim_alive(pid, vid):
+                subprocess.run(["kill", "-9", str(pid)], check=False)
+    log = resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert resumed.returncode == 0, log
+    assert "Traceback" not in resumed.stderr
+
+    r = json.loads((out / "report.json").read_text())
+    assert r["targets_total"] == n_targets and r["targets_found"] == n_targets, log
+    keys = [f["target"] for f in r["found"]]
+    assert sorted(keys) == list(range(n_targets))  # each target counted once
+    report_found = {(f["vehicle"], f["target"]): f["t_s"] for f in r["found"]}
+    for vid, key, t_s in found_before:  # journaled before the kill: kept, original times
+        assert report_found[(vid, key)] == pytest.approx(t_s, abs=1e-9)
+    for run in r["vehicle_runs"]:
+        assert run["landed_at_end"] and not run["armed_at_end"], run
+        assert run["error"] is None, run
+    assert len(r["run"]["resumed"]) == 1 and r["run"]["resumed"][0]["t_s"] > KILL_AFTER_S
+    assert "resumed" in (out / "report.md").read_text()
+    assert not any(sim_alive(pid, vid) for vid, pid in pids.items())
+    left = subprocess.run(["pgrep", "-f", f"vehicle_sim.*{out}"], capture_output=True,
+                          text=True)
+    assert left.stdout.strip() == ""
+
+    after = read_journal(out / "journal.jsonl").records
+    k = next(i for i, x in enumerate(after) if x["kind"] == "resume")
+    last = max((x for x in after[:k] if x["kind"] == "snapshot"), key=lambda x: x["clock_s"])
+    restored = next(x for x in after[k:] if x["kind"] == "snapshot")
+    assert restored["reason"] == "resume"
+    for vid in ("1", "2"):  # the resumed agents start from exactly the last snapshot
+        assert np.array_equal(decode_array(restored["vehicles"][vid]["values"]),
+                              decode_array(last["vehicles"][vid]["values"]))
+    assert {f[0] for f in restored["found"]} == {key for _, key, _ in found_before}
+    # and they do not search the ground cleared before the kill again: in the first 60 s
+    # of the resumed search only transits cross it. Measured: 0.08-0.2 of the path over
+    # it a 20 s window; with the snapshot ignored (belief back to the prior) 0.56-0.76,
+    # as the prior sends them straight back over its high-prior cells.
+    team = np.minimum.reduce([decode_array(v["values"]) for v in last["vehicles"].values()])
+    cleared = team == 0
+    samples = [s for x in after[k:] if x["kind"] == "state" for s in x["samples"]]
+    first = [s for s in samples if s[0] < samples[0][0] + 60.0]
+    share = flown_over(first, cleared)
+    assert cleared.mean() > 0.1 and share < 0.4, (share, cleared.mean())

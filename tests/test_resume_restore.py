@@ -1,0 +1,203 @@
+"""Restoring a journaled mission (gcs.recorder, gcs.resume): belief snapshots restore
+exactly, with the found set and the detections; ``gcs run --resume`` refuses what it
+cannot resume in one line."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.clock import ManualClock
+from gcs.journal import JournalWriter, read_journal
+from gcs.planner.belief import Belief
+from gcs.planner.grid import Grid
+from gcs.recorder import JournalRecorder
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class _Rec:
+    def __init__(self):
+        self.team_found, self.peer_found, self.detections = set(), {}, []
+        self.samples, self.wgs84_path = [], []
+
+
+class _Agent:
+    """Just what the recorder reads of an agent."""
+
+    def __init__(self, vid, belief):
+        from types import SimpleNamespace
+
+        self.cfg = SimpleNamespace(vehicle_id=vid)
+        self.searcher = SimpleNamespace(belief=belief)
+        self.record = _Rec()
+
+
+def test_a_belief_snapshot_restores_exactly_with_the_found_set(tmp_path):
+    from gcs.resume import restore_agent
+
+    grid = Grid(rows=30, cols=40, cell_m=1.0)
+    prior = np.random.default_rng(2).random(grid.shape) + 0.01
+    before = Belief(grid, prior, detection_probability=0.7)
+    for x, y in ((3.2, 4.1), (10.0, 20.5), (33.3, 7.7), (12.0, 21.0)):
+        before.observe(x, y, 5.0)
+    agent = _Agent(1, before)
+    agent.record.team_found = {4, 7}
+    path = tmp_path / "journal.jsonl"
+    rec = JournalRecorder(JournalWriter(path), ManualClock(5.0), snapshot_period_s=10.0)
+    rec.agents.append(agent)
+    rec.snapshot("detection")
+    rec.close()
+    (snap,) = read_journal(path).records
+    assert snap["kind"] == "snapshot" and snap["reason"] == "detection"
+
+    from gcs.resume import ResumePlan
+
+    after = Belief(grid, prior, detection_probability=0.7)
+    fresh = _Agent(1, after)
+    link = _Link()
+    plan = ResumePlan(out_dir=tmp_path, read=None, mission=_Mission([1]), fleet_mission=None,
+                      scene=None, speedup=1.0, sim=False, origin_unix_s=0.0, t0_clock_s=0.0,
+                      connections={}, sim_pids={}, snapshot=snap)
+    restore_agent(fresh, link, plan)
+    assert np.array_equal(after.values, before.values)
+    assert np.array_equal(after.observed, before.observed)
+    assert after.remaining == pytest.approx(before.remaining, abs=1e-12)
+    assert fresh.record.team_found == {4, 7} and fresh.resuming
+
+
+class _Link:
+    def __init__(self):
+        from gcs.link.camera import CameraTracker
+
+        self.camera = CameraTracker(1)
+
+
+class _Mission:
+    def __init__(self, ids):
+        from types import SimpleNamespace
+
+        self.vehicles = [SimpleNamespace(id=i) for i in ids]
+
+
+def test_detections_after_the_snapshot_are_restored_with_their_times(tmp_path):
+    from gcs.resume import ResumePlan, restore_agent
+
+    grid = Grid(rows=10, cols=10, cell_m=1.0)
+    fresh = _Agent(2, Belief(grid, np.ones(grid.shape)))
+    det = {"kind": "detection", "vehicle": 2, "target": 5, "t_s": 41.5, "x_m": 3.0,
+           "y_m": 4.0, "lat_deg": 47.0, "lon_deg": 8.0, "label": "vsim:target=5",
+           "path_length_m": 80.0, "camera_index": 3}
+    plan = ResumePlan(out_dir=tmp_path, read=None, mission=_Mission([1, 2]),
+                      fleet_mission=None, scene=None, speedup=1.0, sim=False,
+                      origin_unix_s=0.0, t0_clock_s=0.0, connections={}, sim_pids={},
+                      detections={2: [det], 1: [dict(det, vehicle=1, target=6)]})
+    link = _Link()
+    restore_agent(fresh, link, plan)
+    (d,) = fresh.record.detections
+    assert (d.key, d.t_s, d.path_length_m) == (5, 41.5, 80.0)
+    assert fresh.record.team_found == {5, 6}
+    assert link.camera.seen == {3} and link.camera.missing() == [0, 1, 2]
+
+
+# ----- the CLI refuses what it cannot resume, in one line ---------------------------------
+def gcs_process(*args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    return subprocess.run([sys.executable, "-m", "gcs.cli", "run", *args], capture_output=True,
+                          text=True, timeout=60, env=env, cwd=ROOT)
+
+
+@pytest.fixture
+def gcs(capsys, monkeypatch):
+    """``gcs run ARGS`` through the CLI's main, in this process (the exit code and stderr,
+    as a CompletedProcess); a traceback would escape as an exception and fail the test."""
+    from gcs.cli import main
+
+    monkeypatch.chdir(ROOT)
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        code = main(["run", *args])
+        out = capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, out.out, out.err)
+
+    return run
+
+
+def one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("gcs: error:")]
+    assert len(lines) == 1, proc.stderr
+    for f in fragments:
+        assert f in lines[0], proc.stderr
+
+
+def start_only_journal(folder: Path, **extra) -> Path:
+    mission = ROOT / "missions" / "demo.toml"
+    path = folder / "journal.jsonl"
+    w = JournalWriter(path)
+    w.append({"kind": "start", "v": 1, "clock_s": 0.0, "mission": "demo",
+              "mission_path": str(mission),
+              "mission_sha256": hashlib.sha256(mission.read_bytes()).hexdigest(),
+              "origin_unix_s": 0.0, "speedup": 10.0, "sim": True, "vehicles": [1, 2, 3],
+              "fleet": [1, 2, 3], "connections": {"1": "udpin:127.0.0.1:1"},
+              "sim_pids": {"1": 2 ** 22 + 1}, "snapshot_period_s": 10.0, **extra}, sync=True)
+    w.close()
+    return path
+
+
+def test_resume_without_a_journal_is_one_line_from_the_command(tmp_path):
+    one_line_error(gcs_process("--resume", str(tmp_path)), "no journal here", str(tmp_path))
+
+
+def test_resume_of_an_ended_mission_is_one_line(tmp_path, gcs):
+    path = start_only_journal(tmp_path)
+    w = JournalWriter(path)
+    w.append({"kind": "end", "clock_s": 99.0, "aborted": False})
+    w.close()
+    one_line_error(gcs("--resume", str(tmp_path)), "mission already ended")
+
+
+def test_resume_of_a_journal_torn_in_its_only_record_is_one_line(tmp_path, gcs):
+    path = start_only_journal(tmp_path)
+    path.write_bytes(path.read_bytes()[:40])
+    proc = gcs("--resume", str(tmp_path))
+    one_line_error(proc, "no start record")
+    assert "gcs: warning:" in proc.stderr and "record 1 is torn" in proc.stderr
+
+
+def test_resume_of_a_journal_corrupt_in_the_middle_is_one_line(tmp_path, gcs):
+    path = start_only_journal(tmp_path)
+    w = JournalWriter(path)
+    w.append({"kind": "state", "clock_s": 1.0})
+    w.close()
+    data = bytearray(path.read_bytes())
+    data[20] ^= 0x01
+    path.write_bytes(bytes(data))
+    one_line_error(gcs("--resume", str(tmp_path)), "record 1 is corrupt", str(path))
+
+
+def test_resume_with_a_torn_tail_warns_then_finds_no_simulator_running(tmp_path, gcs):
+    path = start_only_journal(tmp_path)
+    with path.open("ab") as f:
+        f.write(b"12345678 {\"kind\":\"st")
+    proc = gcs("--resume", str(tmp_path))
+    one_line_error(proc, "no vehicle-sim of the mission is running")
+    assert "record 2 is torn" in proc.stderr
+
+
+@pytest.mark.parametrize("flags, fragment", [
+    (["missions/demo.toml"], "takes no MISSION"),
+    (["--speedup", "5"], "runs at 10, got 5"),
+    (["--out", "elsewhere"], "writes into its --resume folder"),
+])
+def test_resume_refuses_flags_that_disagree_with_the_journal(tmp_path, gcs, flags, fragment):
+    start_only_journal(tmp_path)
+    one_line_error(gcs("--resume", str(tmp_path), *flags), fragment)
