@@ -141,3 +141,52 @@ def test_a_sigkilled_ground_service_is_resumed_and_the_mission_completes(tmp_pat
     first = [s for s in samples if s[0] < samples[0][0] + 60.0]
     share = flown_over(first, cleared)
     assert cleared.mean() > 0.1 and share < 0.4, (share, cleared.mean())
+
+
+def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
+    """The ground died before the search (no ``search`` record) and its vehicle is on the
+    ground, disarmed: the resumed agent arms it, takes off and flies the whole search."""
+    import hashlib
+    import socket
+
+    from gcs.journal import JournalWriter
+    from gcs.mission import load_mission, load_mission_scene, save_scene
+    from gcs.run import spawn_sim
+
+    mission_path = two_vehicle_mission(tmp_path / "landed.toml", "landed", budget_s=600.0)
+    mission = load_mission(mission_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    save_scene(load_mission_scene(mission), out / "scene.npz")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    v1 = mission.vehicles[0]
+    sim = spawn_sim(mission, v1, f"udpout:127.0.0.1:{port}", out / "scene.npz", 10.0,
+                    out / "vehicle-sim1.log")
+    try:
+        w = JournalWriter(out / "journal.jsonl")
+        w.append({"kind": "start", "v": 1, "clock_s": 0.0, "mission": "landed",
+                  "mission_path": str(mission_path),
+                  "mission_sha256": hashlib.sha256(mission_path.read_bytes()).hexdigest(),
+                  "origin_unix_s": time.time(), "speedup": 10.0, "sim": True,
+                  "vehicles": [1], "fleet": [1, 2],
+                  "connections": {"1": f"udpin:127.0.0.1:{port}"},
+                  "sim_pids": {"1": sim.pid}, "snapshot_period_s": 10.0}, sync=True)
+        w.close()
+        resumed = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--resume",
+                                  str(out)], capture_output=True, text=True, timeout=300,
+                                 env=child_env(), cwd=ROOT)
+        assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+        sim.wait(timeout=10)  # the resumed ground stopped it by PID
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+    r = json.loads((out / "report.json").read_text())
+    (run,) = r["vehicle_runs"]
+    assert run["error"] is None and run["phase"] == "done", run
+    assert run["landed_at_end"] and not run["armed_at_end"]
+    assert r["targets_found"] == r["targets_total"] == 3
+    commands = [x["name"] for x in read_journal(out / "journal.jsonl").records
+                if x["kind"] == "command"]
+    assert "MAV_CMD_COMPONENT_ARM_DISARM" in commands and "MAV_CMD_NAV_TAKEOFF" in commands
