@@ -14,6 +14,7 @@ end_action = "rtl"                      # or "land"
 min_battery = 0.3                       # preflight: refuse below this charge fraction
 signing_key_file = "fleet.key"          # MAVLink 2 signing key of every vehicle (64 hex
                                         # characters; relative to the mission file)
+snapshot_period_s = 10.0                # journal: belief snapshot every this much mission time
 
 [[vehicles]]
 autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
@@ -46,7 +47,7 @@ AUTOPILOTS = ("px4", "ardupilot", "mavsdk")
 END_ACTIONS = ("rtl", "land")
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 RUN_KEYS = ("setpoint_hz", "camera_fov_deg", "altitude_margin_m", "belief_epsilon",
-            "end_action", "min_battery", "signing_key_file")
+            "end_action", "min_battery", "signing_key_file", "snapshot_period_s")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,6 +60,8 @@ class RunSpec:
     min_battery: float = 0.3
     #: MAVLink 2 signing key of every vehicle without its own (None: no signing)
     signing_key_file: Path | None = None
+    #: the journal's belief snapshots (gcs.resume): this often, in mission seconds
+    snapshot_period_s: float = 10.0
 
     def search_alt_m(self, sensor_side_m: float) -> float:
         """h from side = 2 h tan(fov / 2), plus the margin."""
@@ -90,6 +93,8 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
         "altitude_margin_m": ("a number of metres from 0 to 10", lambda v: 0 <= v <= 10),
         "belief_epsilon": ("a number in [0, 1)", lambda v: 0 <= v < 1),
         "min_battery": ("a charge fraction in [0, 1]", lambda v: 0 <= v <= 1),
+        "snapshot_period_s": ("a number of seconds in [0.5, 3600]",
+                              lambda v: 0.5 <= v <= 3600),
     }
     for key, (expected, ok) in checks.items():
         if key in table:
