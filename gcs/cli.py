@@ -133,7 +133,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if settings.planner not in planner_names():
         raise UsageError(f"{mission.path}: search.planner: planner {settings.planner!r} is not "
                          f"available; expected one of {', '.join(planner_names())}")
-    scene = load_mission_scene(mission)
+    scene = load_mission_scene(replace(mission, search=settings))
     try:
         vehicles = fleet_for(mission, scene, args.vehicles)
     except ValueError as exc:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from gcs.mission._fields import show
-from gcs.mission.scene import Scene
+from gcs.mission.scene import MAX_CELL_M, Scene
 
 #: total cells a generated map may have
 MAX_CELLS = 4_000_000
@@ -93,7 +93,8 @@ def _check_params(
 _BLOBS_PARAMS: dict[str, _Param] = {
     "width_m": _Param(is_int=False, ok=lambda v: v > 0, expected="a positive number of metres"),
     "height_m": _Param(is_int=False, ok=lambda v: v > 0, expected="a positive number of metres"),
-    "cell_m": _Param(is_int=False, ok=lambda v: v > 0, expected="a positive number of metres"),
+    "cell_m": _Param(is_int=False, ok=lambda v: 0 < v <= MAX_CELL_M,
+                     expected=f"a positive number of metres, at most {MAX_CELL_M:g}"),
     "n_blobs": _Param(is_int=True, ok=lambda v: 1 <= v <= 64, expected="an integer from 1 to 64"),
     "n_targets": _Param(
         is_int=True, ok=lambda v: 0 <= v <= 100_000, expected="an integer from 0 to 100000"

@@ -14,10 +14,12 @@ Arrays (any other array name is refused):
 
 ``prior`` (required)
     shape ``(H, W)``, ``H, W >= 1``, integer or float, finite, every value ``>= 0`` and
-    at least one value ``> 0``. Any scale: only ratios matter (planners normalise it).
+    at least one value ``> 0``, with a finite sum. Any scale: only ratios matter
+    (planners normalise it).
     This is the belief the planners start from.
 ``cell_size`` (required)
-    0-d (scalar) integer or float: the cell side ``c`` in metres, finite and ``> 0``.
+    0-d (scalar) integer or float: the cell side ``c`` in metres, finite, ``> 0`` and at
+    most 1000.
 ``targets`` (required)
     shape ``(K, 2)`` with ``K >= 0`` (use shape ``(0, 2)`` for none), integer or float,
     finite: one row ``[x_m, y_m]`` per ground-truth target, each inside the map
@@ -49,6 +51,9 @@ from gcs.mission.errors import FieldError
 from gcs.planner.grid import Grid
 
 REQUIRED_ARRAYS = ("prior", "cell_size", "targets")
+#: the largest cell side (metres); far larger cells put goals so far away that the
+#: trajectory maths overflows
+MAX_CELL_M = 1000.0
 OPTIONAL_ARRAYS = ("elevation", "starts", "name")
 
 
@@ -148,8 +153,9 @@ def _cell(name: str, value: Any) -> float:
     if a.ndim != 0:
         raise _Invalid(name, f"expected a scalar (0-d array), got shape {a.shape}")
     c = float(a)
-    if not c > 0:
-        raise _Invalid(name, f"expected a positive finite number of metres, got {c:g}")
+    if not 0 < c <= MAX_CELL_M:
+        raise _Invalid(name, f"expected a positive finite number of metres, at most "
+                             f"{MAX_CELL_M:g}, got {c:g}")
     return c
 
 
@@ -161,6 +167,11 @@ def _prior(name: str, value: Any) -> np.ndarray:
         raise _Invalid(name, f"expected values >= 0, got a minimum of {float(a.min()):g}")
     if not np.any(a > 0):
         raise _Invalid(name, "expected at least one value > 0, got all zeros")
+    with np.errstate(over="ignore"):
+        total = float(np.sum(a, dtype=np.float64))
+    if not np.isfinite(total):
+        raise _Invalid(name, f"expected values with a finite sum (it is normalised to 1), "
+                             f"got a sum of {total:g}")
     return a
 
 

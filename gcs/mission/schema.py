@@ -20,7 +20,7 @@ sensor_side_m = 5.0
 
 [sim]                         # optional
 seed = 0                      # a non-negative integer, default 0
-dt_s = 0.2                    # simulation tick, in (0, 1] seconds, default 0.2
+dt_s = 0.2                    # simulation tick, in [0.001, 1] seconds, default 0.2
 
 [[vehicles]]                  # at least one
 id = 1                        # unique integers from 1 to 250
@@ -64,6 +64,7 @@ from gcs.mission.generate import GeneratorParamError, check_generator_params, ge
 from gcs.mission.network import NetworkSpec, ZenohSpec, parse_network, parse_zenoh
 from gcs.mission.scene import Scene, load_scene
 from gcs.planner.config import SearchSettings, check_field
+from gcs.planner.lookahead import MAX_LEVEL_CELLS, level_cells
 
 TABLES = ("mission", "scene", "search", "sim", "run", "network", "zenoh", "vehicles")
 #: [[vehicles]] is required too, and checked with the vehicles
@@ -73,6 +74,8 @@ _TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[network
 REQUIRED_SEARCH_KEYS = ("planner", "lookahead_steps", "vmax_mps", "amax_mps2", "sensor_side_m")
 MAX_VEHICLE_ID = 250
 MAX_DT_S = 1.0
+#: a smaller tick would make a simulation of any length run for ever
+MIN_DT_S = 0.001
 _MISSION_KEYS = {"name": "a non-empty string", "time_budget_s": "a positive number of seconds"}
 _MISSION_OPTIONAL = ("origin",)
 _VEHICLE_KEYS = {
@@ -80,6 +83,8 @@ _VEHICLE_KEYS = {
     "start": "[x_m, y_m], two finite numbers",
 }
 _VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params")
+#: planners that expand the lookahead tree (gcs.planner.registry)
+TREE_PLANNERS = ("lookahead", "lookahead-paper")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -240,8 +245,8 @@ def _parse_sim(path: Path, table: dict[str, Any]) -> SimSpec:
         path,
         "sim.dt_s",
         table.get("dt_s", 0.2),
-        f"a positive number of seconds, at most {MAX_DT_S:g}",
-        lambda v: 0 < v <= MAX_DT_S,
+        f"a positive number of seconds, at least {MIN_DT_S:g} and at most {MAX_DT_S:g}",
+        lambda v: MIN_DT_S <= v <= MAX_DT_S,
     )
     return SimSpec(seed=seed, dt_s=dt_s)
 
@@ -339,4 +344,24 @@ def load_mission_scene(mission: Mission) -> Scene:
                 f"expected a point inside the scene's map [0, {grid.width_m:g}) x "
                 f"[0, {grid.height_m:g}) m, got [{x:g}, {y:g}]",
             )
+    check_tree_size(mission.path, mission.search, scene.cell_m)
     return scene
+
+
+def check_tree_size(path: Path, search: SearchSettings, cell_m: float) -> None:
+    """Refuse search settings whose lookahead tree would not fit in memory on this
+    scene's cells (a MemoryError deep in a flight otherwise)."""
+    if search.planner not in TREE_PLANNERS:
+        return
+    s = search
+    cells = level_cells(depth=s.lookahead_steps, n_actions=s.n_actions, step_s=s.step_s,
+                        vmax_mps=s.vmax_mps, sensor_side_m=s.sensor_side_m, cell_m=cell_m)
+    if cells > MAX_LEVEL_CELLS:
+        reach = s.lookahead_steps * s.step_s * s.vmax_mps
+        raise MissionFileError(
+            path, "search",
+            f"expected a lookahead tree of at most {MAX_LEVEL_CELLS:.0e} cells a level, got "
+            f"{cells:.2g}: {s.n_actions}^{s.lookahead_steps} edges (n_actions^lookahead_steps)"
+            f" over a window reaching {reach:g} m (lookahead_steps x step_s x vmax_mps) on "
+            f"{cell_m:g} m cells; lower one of these",
+        )

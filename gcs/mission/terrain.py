@@ -68,7 +68,7 @@ from gcs.mission.generate import (
     _sample_targets,
     _upsample,
 )
-from gcs.mission.scene import Scene, SceneFileError
+from gcs.mission.scene import MAX_CELL_M, Scene, SceneFileError
 
 PRIOR_MODES = ("coarse", "rough", "adversarial")
 _ROUGH_BLOCK_FACTOR, _ROUGH_NOISE_FACTOR = 3.0, 2.0
@@ -84,7 +84,9 @@ _NONNEG_M = _num(lambda v: v >= 0, "a number of metres >= 0")
 _COEF = _num(lambda v: abs(v) <= 100, "a number from -100 to 100")
 _SD = _num(lambda v: 0 <= v <= 5, "a number from 0 to 5")
 NUMERIC_PARAMS: dict[str, _Param] = {
-    "width_m": _POS_M, "height_m": _POS_M, "cell_m": _POS_M, "dem_cell_m": _POS_M,
+    "width_m": _POS_M, "height_m": _POS_M, "dem_cell_m": _POS_M,
+    "cell_m": _num(lambda v: 0 < v <= MAX_CELL_M,
+                   f"a positive number of metres, at most {MAX_CELL_M:g}"),
     "elevation_top_m": _num(lambda v: abs(v) <= 1e4, "a number of metres"),
     "slope": _num(lambda v: 0 <= v <= 0.5, "a slope in m/m from 0 to 0.5"),
     "n_channels": _num(lambda v: 0 <= v <= 8, "an integer from 0 to 8", True),

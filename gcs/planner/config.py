@@ -87,6 +87,18 @@ def _pos(v: Any) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool) and v > 0 and v < float("inf")
 
 
+def _pos_at_most(hi: float):
+    """Positive and at most ``hi``: absurd magnitudes (1e308 m/s) overflow the planners."""
+    return lambda v: _pos(v) and v <= hi
+
+
+#: upper bounds far beyond any multicopter search, below where the maths overflows
+MAX_VMAX_MPS = 100.0
+MAX_AMAX_MPS2 = 100.0
+MAX_SENSOR_SIDE_M = 1000.0
+MAX_STEP_S = 60.0
+
+
 def _int_in(lo: int, hi: int):
     return lambda v: isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
 
@@ -94,9 +106,11 @@ def _int_in(lo: int, hi: int):
 _CHECKS: dict[str, tuple[Any, str]] = {
     "planner": (lambda v: v in PLANNERS, f"one of {', '.join(PLANNERS)}"),
     "lookahead_steps": (_int_in(1, 8), "an integer from 1 to 8"),
-    "vmax_mps": (_pos, "a positive number of m/s"),
-    "amax_mps2": (_pos, "a positive number of m/s^2"),
-    "sensor_side_m": (_pos, "a positive number of metres"),
+    "vmax_mps": (_pos_at_most(MAX_VMAX_MPS), f"a positive number of m/s, at most {MAX_VMAX_MPS:g}"),
+    "amax_mps2": (_pos_at_most(MAX_AMAX_MPS2),
+                  f"a positive number of m/s^2, at most {MAX_AMAX_MPS2:g}"),
+    "sensor_side_m": (_pos_at_most(MAX_SENSOR_SIDE_M),
+                      f"a positive number of metres, at most {MAX_SENSOR_SIDE_M:g}"),
     "detection_probability": (
         lambda v: isinstance(v, int | float) and 0 < v <= 1,
         "a probability in (0, 1]",
@@ -104,7 +118,7 @@ _CHECKS: dict[str, tuple[Any, str]] = {
     "n_rays": (_int_in(4, 360), "an integer from 4 to 360"),
     "n_actions": (_int_in(1, 8), "an integer from 1 to 8"),
     "discount": (lambda v: isinstance(v, int | float) and 0 < v <= 1, "a number in (0, 1]"),
-    "step_s": (_pos, "a positive number of seconds"),
+    "step_s": (_pos_at_most(MAX_STEP_S), f"a positive number of seconds, at most {MAX_STEP_S:g}"),
     "action_selection": (
         lambda v: v in ACTION_SELECTIONS,
         f"one of {', '.join(ACTION_SELECTIONS)}",

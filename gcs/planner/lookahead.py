@@ -54,6 +54,23 @@ class TreeResult:
 
 RegionTest = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
+#: the most cells one level of the tree may sweep at once (edges x window cells, see
+#: level_cells): about 1 GB at the peak of expand_tree. The paper's settings on 1 m
+#: cells need 8.7e5; Vmax 20 m/s, 6.3e7 (5 s a step on this 2-core machine).
+MAX_LEVEL_CELLS = 1e8
+
+
+def level_cells(*, depth: int, n_actions: int, step_s: float, vmax_mps: float,
+                sensor_side_m: float, cell_m: float) -> float:
+    """Cells the tree's deepest level sweeps at once: ``n_actions ** depth`` edges, each
+    with a mask over the window :func:`expand_tree` lays out (side 2 r + 1 cells, r the
+    reach ``depth x step_s x vmax_mps`` plus half a footprint, in cells, plus 2). A float
+    (inf when absurd inputs overflow); compare with :data:`MAX_LEVEL_CELLS`."""
+    with np.errstate(over="ignore"):
+        reach = np.float64(depth) * step_s * vmax_mps + 0.5 * sensor_side_m
+        side = 2.0 * (reach / cell_m + 2.0) + 1.0
+        return float(np.float64(n_actions) ** depth * side * side)
+
 
 class _Window:
     """A square window of cells around the tree's root, padded with zeros.

@@ -197,7 +197,8 @@ BAD = [
     ([('name = "demo"', 'name = ""')], "mission.name", 'expected a non-empty string, got ""'),
     ([('name = "demo"', 'name = "d"\ntime_budget = 1')], "mission.time_budget", "time_budget_s"),
     ([("vmax_mps = 2.0", "vmax = 2.0")], "search.vmax", "did you mean 'vmax_mps'?"),
-    ([("vmax_mps = 2.0", "vmax_mps = -1")], "search.vmax_mps", "positive number of m/s, got -1"),
+    ([("vmax_mps = 2.0", "vmax_mps = -1")], "search.vmax_mps",
+     "positive number of m/s, at most 100, got -1"),
     ([("vmax_mps = 2.0", "vmax_mps = true")], "search.vmax_mps", "got true"),
     ([("vmax_mps = 2.0", "vmax_mps = nan")], "search.vmax_mps", "got nan"),
     ([("vmax_mps = 2.0", "vmax_mps = inf")], "search.vmax_mps", "got inf"),
@@ -214,7 +215,7 @@ BAD = [
     ([("lookahead_steps = 5", "lookahead_steps = 5.0")], "search.lookahead_steps", "got 5.0"),
     ([("lookahead_steps = 5", "lookahead_steps = 9")], "search.lookahead_steps", "1 to 8"),
     ([("lookahead_steps = 5", "lookahead_steps = true")], "search.lookahead_steps", "got true"),
-    ([("amax_mps2 = 2.0", "amax_mps2 = 0")], "search.amax_mps2", "m/s^2, got 0"),
+    ([("amax_mps2 = 2.0", "amax_mps2 = 0")], "search.amax_mps2", "m/s^2, at most 100, got 0"),
     (
         [("amax_mps2 = 2.0", "amax_mps2 = 2.0\ndetection_probability = true")],
         "search.detection_probability",
@@ -293,7 +294,8 @@ def test_documented_example_message(tmp_path: Path) -> None:
     path = _write(tmp_path, _edit(("vmax_mps = 2.0", "vmax_mps = -1")))
     with pytest.raises(MissionFileError) as info:
         load_mission(path)
-    assert str(info.value) == f"{path}: search.vmax_mps: expected a positive number of m/s, got -1"
+    assert str(info.value) == (f"{path}: search.vmax_mps: expected a positive number of m/s, "
+                               "at most 100, got -1")
 
 
 def test_relative_path_appears_as_given(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
