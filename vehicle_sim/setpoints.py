@@ -3,7 +3,10 @@
 A field is ignored when its ``type_mask`` bit is set or its value is NaN (PX4's
 convention). Frames: LOCAL_NED, LOCAL_OFFSET_NED (positions relative to the vehicle's
 current position) and, for the global message, GLOBAL_INT (AMSL) and
-GLOBAL_RELATIVE_ALT_INT (above home). Other frames are rejected (None).
+GLOBAL_RELATIVE_ALT_INT (above home). Other frames are rejected (None), and so is a
+message with a used field that is infinite or beyond the plausible (a position more than
+``MAX_POS_M`` from home, a speed above ``MAX_VEL_MPS``, an acceleration above
+``MAX_ACC_MPS2``), or a latitude/longitude off the globe: garbage is never flown.
 """
 
 from __future__ import annotations
@@ -17,17 +20,31 @@ from vehicle_sim.profiles.base import RawTarget
 
 M = mavlink
 YAW_IGNORE, YAW_RATE_IGNORE = 1024, 2048
+MAX_POS_M = 1e6
+MAX_VEL_MPS = 1e3
+MAX_ACC_MPS2 = 1e3
+_LIMITS = (MAX_POS_M, MAX_VEL_MPS, MAX_ACC_MPS2)
+
+
+class _Absurd(Exception):
+    """A used field that no autopilot should fly: the whole message is refused."""
 
 
 def _field(mask: int, bit: int, value: float) -> float | None:
-    if mask & (1 << bit) or not math.isfinite(value):
+    if mask & (1 << bit) or math.isnan(value):
         return None
+    if not abs(value) <= _LIMITS[bit // 3]:
+        raise _Absurd
     return float(value)
 
 
 def _triple(mask: int, first_bit: int, values) -> tuple[float | None, float | None, float | None]:
     a, b, c = (_field(mask, first_bit + k, v) for k, v in enumerate(values))
     return a, b, c
+
+
+def _plausible_pos(pos: tuple[float | None, float | None, float | None]) -> bool:
+    return all(p is None or abs(p) <= MAX_POS_M for p in pos)
 
 
 def _yaws(msg) -> tuple[float | None, float | None]:
@@ -39,15 +56,20 @@ def _yaws(msg) -> tuple[float | None, float | None]:
 
 def target_from_local(msg, pos_now_ned_m) -> RawTarget | None:
     mask = int(msg.type_mask)
-    pos = _triple(mask, 0, (msg.x, msg.y, msg.z))
+    if msg.coordinate_frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
+        return None
+    try:
+        pos = _triple(mask, 0, (msg.x, msg.y, msg.z))
+        vel = _triple(mask, 3, (msg.vx, msg.vy, msg.vz))
+        acc = _triple(mask, 6, (msg.afx, msg.afy, msg.afz))
+    except _Absurd:
+        return None
     if msg.coordinate_frame == M.MAV_FRAME_LOCAL_OFFSET_NED:
         pos = tuple(None if p is None else p + pos_now_ned_m[k] for k, p in enumerate(pos))
-    elif msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-        return None
+        if not _plausible_pos(pos):
+            return None
     yaw, rate = _yaws(msg)
-    return RawTarget(type_mask=mask, pos_ned_m=pos,
-                     vel_ned_mps=_triple(mask, 3, (msg.vx, msg.vy, msg.vz)),
-                     acc_ned_mps2=_triple(mask, 6, (msg.afx, msg.afy, msg.afz)),
+    return RawTarget(type_mask=mask, pos_ned_m=pos, vel_ned_mps=vel, acc_ned_mps2=acc,
                      yaw_rad=yaw, yaw_rate_radps=rate)
 
 
@@ -61,14 +83,19 @@ def target_from_global(msg, frame: LocalFrame) -> RawTarget | None:
         return None
     pos: tuple[float | None, float | None, float | None] = (None, None, None)
     if not mask & 0b111:
-        if not math.isfinite(msg.alt):
+        lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+        if not (math.isfinite(msg.alt) and abs(lat) <= 90 and abs(lon) <= 180):
             return None
-        x, y, z = frame.wgs84_to_ned(msg.lat_int * 1e-7, msg.lon_int * 1e-7, base_alt_m + msg.alt)
-        pos = (x, y, z)
+        pos = frame.wgs84_to_ned(lat, lon, base_alt_m + msg.alt)
+        if not _plausible_pos(pos):
+            return None
     elif mask & 0b111 != 0b111:
         return None  # partly ignored global positions are not supported
+    try:
+        vel = _triple(mask, 3, (msg.vx, msg.vy, msg.vz))
+        acc = _triple(mask, 6, (msg.afx, msg.afy, msg.afz))
+    except _Absurd:
+        return None
     yaw, rate = _yaws(msg)
-    return RawTarget(type_mask=mask, pos_ned_m=pos,
-                     vel_ned_mps=_triple(mask, 3, (msg.vx, msg.vy, msg.vz)),
-                     acc_ned_mps2=_triple(mask, 6, (msg.afx, msg.afy, msg.afz)),
+    return RawTarget(type_mask=mask, pos_ned_m=pos, vel_ned_mps=vel, acc_ned_mps2=acc,
                      yaw_rad=yaw, yaw_rate_radps=rate)

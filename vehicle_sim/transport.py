@@ -30,6 +30,8 @@ log = logging.getLogger("vehicle_sim")
 MAX_PEERS = 8
 RCVBUF_BYTES = 1 << 20
 Addr = tuple[str, int]
+#: what the parser returns for junk and for ids it cannot check (no CRC extra)
+_NOT_MESSAGES = (mavlink.MAVLink_bad_data, mavlink.MAVLink_unknown)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,7 +73,7 @@ def decode_datagram(data: bytes) -> tuple[list, bool]:
         out = parser.parse_buffer(data) or []
     except Exception:  # noqa: BLE001 - any codec failure is just a malformed datagram
         return [], True
-    good = [m for m in out if not isinstance(m, mavlink.MAVLink_bad_data)]
+    good = [m for m in out if not isinstance(m, _NOT_MESSAGES)]
     leftover = len(parser.buf) - parser.buf_index
     return good, len(good) != len(out) or leftover > 0 or not data
 

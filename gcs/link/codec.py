@@ -6,6 +6,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 M = mavlink
 GCS_COMPONENT = M.MAV_COMP_ID_MISSIONPLANNER  # 190
+#: what the parser returns for junk and for ids it cannot check (no CRC extra)
+_NOT_MESSAGES = (M.MAVLink_bad_data, M.MAVLink_unknown)
 
 
 class _Sink:
@@ -41,7 +43,7 @@ def decode_datagram(data: bytes) -> tuple[list[M.MAVLink_message], bool]:
         out = parser.parse_buffer(data) or []
     except Exception:  # noqa: BLE001 - any codec failure is just a malformed datagram
         return [], True
-    good = [m for m in out if not isinstance(m, M.MAVLink_bad_data)]
+    good = [m for m in out if not isinstance(m, _NOT_MESSAGES)]
     leftover = len(parser.buf) - parser.buf_index
     return good, len(good) != len(out) or leftover > 0 or not data
 
@@ -60,5 +62,5 @@ class StreamDecoder:
             self._parser = M.MAVLink(None)
             self._parser.robust_parsing = True
             return [], 1
-        good = [m for m in out if not isinstance(m, M.MAVLink_bad_data)]
+        good = [m for m in out if not isinstance(m, _NOT_MESSAGES)]
         return good, len(out) - len(good)

@@ -131,12 +131,16 @@ class ArduPilotAutopilot(Autopilot):
             self.note(4, f"Guided: type_mask {raw.type_mask} rejected")
             self._reject_stop()
             return None
+        groups = ((pos_ignore, raw.pos_ned_m), (vel_ignore, raw.vel_ned_mps),
+                  (acc_ignore, raw.acc_ned_mps2))
+        if any(not ignore and None in values for ignore, values in groups):
+            return None  # a NaN in a group it should use: refused, never flown as zero
         none3 = (None, None, None)
         return RawTarget(
             type_mask=raw.type_mask,
-            pos_ned_m=none3 if pos_ignore else _zeros(raw.pos_ned_m),
-            vel_ned_mps=none3 if vel_ignore else _zeros(raw.vel_ned_mps),
-            acc_ned_mps2=none3 if acc_ignore else _zeros(raw.acc_ned_mps2),
+            pos_ned_m=none3 if pos_ignore else raw.pos_ned_m,
+            vel_ned_mps=none3 if vel_ignore else raw.vel_ned_mps,
+            acc_ned_mps2=none3 if acc_ignore else raw.acc_ned_mps2,
             yaw_rad=raw.yaw_rad, yaw_rate_radps=raw.yaw_rate_radps,
         )
 
@@ -169,6 +173,3 @@ class ArduPilotAutopilot(Autopilot):
             self._goal = Setpoint(pos_ned_m=(x, y, z))
             self.note(5, "Guided: velocity target timed out")
 
-
-def _zeros(v: tuple[float | None, float | None, float | None]) -> tuple[float, float, float]:
-    return (v[0] or 0.0, v[1] or 0.0, v[2] or 0.0)
