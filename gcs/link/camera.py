@@ -14,6 +14,9 @@ from dataclasses import dataclass
 from gcs.link.codec import M
 
 CAMERA_COMPONENT = M.MAV_COMP_ID_CAMERA
+#: the most missing indices one status report asks for again (the lowest first): an
+#: image_count of 2**31 - 1 must not become two billion requests
+MAX_MISSING = 16
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,8 +65,15 @@ class CameraTracker:
         self.count = max(self.count, int(msg.image_count))
         return self.missing()
 
-    def missing(self) -> list[int]:
-        return [k for k in range(self.count) if k not in self.seen]
+    def missing(self, limit: int = MAX_MISSING) -> list[int]:
+        """The lowest ``limit`` indices below the count that have not arrived."""
+        out: list[int] = []
+        for k in range(self.count):  # at most len(seen) + limit steps
+            if k not in self.seen:
+                out.append(k)
+                if len(out) >= limit:
+                    break
+        return out
 
     def requested(self, index: int) -> None:
         self._requested.add(index)

@@ -2,15 +2,23 @@
 
 Units are in the field names; positions are the vehicle's MAVLink local NED frame or
 WGS84. ``*_t_s`` fields are ground-clock times of reception (None: never received).
+
+:func:`plausible` tells numbers no vehicle can report (NaN or infinite positions, a
+position farther than ``MAX_POS_M`` from home or faster than ``MAX_VEL_MPS``, latitudes
+and longitudes off the globe, a battery above 100 %): the link drops and counts those
+messages, so the state never holds them.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from gcs.link.codec import M
 
 LANDED_ON_GROUND = M.MAV_LANDED_STATE_ON_GROUND
+MAX_POS_M = 1e6
+MAX_VEL_MPS = 1e3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +62,31 @@ class VehicleTelemetry:
 
 def _deg(v: int) -> float:
     return v * 1e-7
+
+
+def _bounded(values, limit: float) -> bool:
+    return all(math.isfinite(v) and abs(v) <= limit for v in values)
+
+
+def _on_globe(lat_e7: int, lon_e7: int) -> bool:
+    return abs(lat_e7) <= 900_000_000 and abs(lon_e7) <= 1_800_000_000
+
+
+_CHECKS = {
+    "LOCAL_POSITION_NED": lambda m: _bounded((m.x, m.y, m.z), MAX_POS_M)
+    and _bounded((m.vx, m.vy, m.vz), MAX_VEL_MPS),
+    "GLOBAL_POSITION_INT": lambda m: _on_globe(m.lat, m.lon),
+    "HOME_POSITION": lambda m: _on_globe(m.latitude, m.longitude),
+    "GPS_GLOBAL_ORIGIN": lambda m: _on_globe(m.latitude, m.longitude),
+    "SYS_STATUS": lambda m: -1 <= m.battery_remaining <= 100,
+    "CAMERA_IMAGE_CAPTURED": lambda m: _on_globe(m.lat, m.lon),
+}
+
+
+def plausible(msg: M.MAVLink_message) -> bool:
+    """False if ``msg`` carries numbers no vehicle can report (see the module docstring)."""
+    check = _CHECKS.get(msg.get_type())
+    return check is None or bool(check(msg))
 
 
 def update(s: VehicleTelemetry, msg: M.MAVLink_message, now_s: float) -> VehicleTelemetry:

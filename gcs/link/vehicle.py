@@ -17,7 +17,7 @@ from gcs.link.camera import CAMERA_COMPONENT, CameraDetection, CameraTracker
 from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
-from gcs.link.telemetry import VehicleTelemetry, update
+from gcs.link.telemetry import VehicleTelemetry, plausible, update
 from gcs.link.tlog import TlogWriter
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -43,6 +43,8 @@ class VehicleLinkStats:
     setpoints_sent: int = 0
     heartbeats_sent: int = 0
     recovery_requests: int = 0
+    #: messages dropped for impossible values (telemetry.plausible)
+    rx_rejected: int = 0
 
 
 class VehicleLink:
@@ -62,6 +64,7 @@ class VehicleLink:
         self.frame_hooks: list[Callable[[bytes], None]] = []
         self._changed = asyncio.Event()
         self._tasks: set[asyncio.Task] = set()
+        self._requesting: set[int] = set()  # detection indices with a request in flight
         conn.register(sysid, self.handle)
 
     # ----- outgoing ---------------------------------------------------------------
@@ -105,6 +108,9 @@ class VehicleLink:
             self.tlog.write(frame)
         for hook in self.frame_hooks:
             hook(frame)
+        if not plausible(msg):
+            self.stats.rx_rejected += 1
+            return
         kind = msg.get_type()
         if kind == "COMMAND_ACK":
             self.commands.on_ack(msg)
@@ -124,6 +130,9 @@ class VehicleLink:
                 self._request_detection(index)
 
     def _request_detection(self, index: int) -> None:
+        if index in self._requesting:  # one request per index at a time (no pile-up)
+            return
+        self._requesting.add(index)
         self.camera.requested(index)
         self.stats.recovery_requests += 1
         task = asyncio.ensure_future(self._request(index))
@@ -131,10 +140,13 @@ class VehicleLink:
         task.add_done_callback(self._tasks.discard)
 
     async def _request(self, index: int) -> None:
-        with contextlib.suppress(Exception):  # retried at the next status report anyway
-            await self.commands.send(M.MAV_CMD_REQUEST_MESSAGE,
-                                     (M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, index),
-                                     component=CAMERA_COMPONENT, timeout_s=0.5, attempts=2)
+        try:
+            with contextlib.suppress(Exception):  # retried at the next status report anyway
+                await self.commands.send(M.MAV_CMD_REQUEST_MESSAGE,
+                                         (M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, index),
+                                         component=CAMERA_COMPONENT, timeout_s=0.5, attempts=2)
+        finally:
+            self._requesting.discard(index)
 
     async def wait_for(self, what: str, pred: Callable[[VehicleTelemetry], bool],
                        timeout_s: float) -> VehicleTelemetry:

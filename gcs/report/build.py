@@ -4,7 +4,8 @@ Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, aborte
 mission origin) and ``"vehicle_runs"``: per vehicle its autopilot, final phase, error,
 end reason, detections and ``"link"`` statistics (messages in and out, setpoints sent
 and their mean rate during the search in mission time, command sends and retries,
-camera duplicates and recovered detections, malformed datagrams on its connection).
+camera duplicates and recovered detections, messages dropped for impossible values,
+malformed datagrams on its connection).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def link_stats(agent, link, conn) -> dict:
         "acks_unmatched": cmd.acks_unmatched,
         "camera_detections": len(link.camera.seen), "camera_duplicates": link.camera.duplicates,
         "camera_recovered": link.camera.recovered,
-        "recovery_requests": st.recovery_requests,
+        "recovery_requests": st.recovery_requests, "rx_rejected": st.rx_rejected,
         "connection": conn.text, "connection_malformed": conn.counters.malformed,
         "connection_datagrams": conn.counters.datagrams,
         "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
