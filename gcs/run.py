@@ -184,7 +184,7 @@ class MissionRunner:
         result = RunResult(mission=m, scene=self.scene, agents=[], links={}, connections={},
                            out_dir=self.out_dir, speedup=self.speedup)
         try:
-            with peer_buses(m, self.clock) as self._buses:
+            with peer_buses(m, self.clock, n_cells=self.scene.prior.size) as self._buses:
                 await self._open(result)
                 await self._fly(result)
         finally:

@@ -18,7 +18,11 @@ Every payload has ``"v": 1`` and a ``"type"``:
   zlib-compressed little-endian float64 remaining belief (prior normalised to sum 1).
 
 Readers refuse other versions. :func:`decode` raises :class:`PayloadError` on anything
-malformed; the bus drops and counts such payloads.
+malformed; the bus drops and counts such payloads. Malformed includes hostile numbers a
+well-formed writer never sends: positions beyond ``MAX_POS_M`` or speeds beyond
+``MAX_VEL_MPS``; coverage cells that are not strictly ascending or (given the grid's
+``n_cells``) outside the grid; remaining belief outside [0, 1] (the prior sums to 1);
+and arrays that decompress to more than ``n_cells`` (else ``MAX_ITEMS``) items.
 """
 
 from __future__ import annotations
@@ -38,6 +42,11 @@ from gcs.searcher import PeerState
 
 VERSION = 1
 Message = PeerState | TargetReport | CoverageSummary
+MAX_POS_M = 1e6
+MAX_VEL_MPS = 1e3
+#: the most items an array may hold when the grid's size is not known (a zlib bomb of a
+#: few kilobytes must not become gigabytes)
+MAX_ITEMS = 1 << 24
 
 
 class PayloadError(ValueError):
@@ -84,10 +93,12 @@ def encode(msg: Message) -> bytes:
     return json.dumps(obj, separators=(",", ":")).encode()
 
 
-def _num(obj: dict, key: str) -> float:
+def _num(obj: dict, key: str, limit: float = math.inf) -> float:
     v = obj.get(key)
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise PayloadError(f"{key}: expected a finite number, got {v!r}"[:120])
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
+            or not abs(v) <= limit:
+        what = "a finite number" if limit == math.inf else f"a number within +-{limit:g}"
+        raise PayloadError(f"{key}: expected {what}, got {v!r}"[:120])
     return float(v)
 
 
@@ -98,39 +109,50 @@ def _int(obj: dict, key: str, lo: int = 0) -> int:
     return v
 
 
-def _point(obj: dict, key: str, optional: bool = False) -> np.ndarray | None:
+def _point(obj: dict, key: str, limit: float, optional: bool = False) -> np.ndarray | None:
     v = obj.get(key)
     if v is None and optional:
         return None
     ok = isinstance(v, list) and len(v) == 2 and all(
-        isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in v)
+        isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
+        and abs(c) <= limit for c in v)
     if not ok:
-        raise PayloadError(f"{key}: expected [x, y], two finite numbers, got {v!r}"[:120])
+        raise PayloadError(f"{key}: expected [x, y], two finite numbers within +-{limit:g}, "
+                           f"got {v!r}"[:120])
     return np.array(v, dtype=np.float64)
 
 
-def _unpack(obj: dict, key: str, dtype: str) -> np.ndarray:
+def _unpack(obj: dict, key: str, dtype: str, max_items: int) -> np.ndarray:
     v = obj.get(key)
     if not isinstance(v, str):
         raise PayloadError(f"{key}: expected base64 text")
+    size = np.dtype(dtype).itemsize
+    d = zlib.decompressobj()
     try:
-        raw = zlib.decompress(base64.b64decode(v, validate=True))
+        raw = d.decompress(base64.b64decode(v, validate=True), max_items * size + 1)
     except (binascii.Error, zlib.error, ValueError) as e:
         raise PayloadError(f"{key}: {e}") from None
-    if len(raw) % np.dtype(dtype).itemsize:
+    if len(raw) > max_items * size:
+        raise PayloadError(f"{key}: more than {max_items} items")
+    if not d.eof:
+        raise PayloadError(f"{key}: incomplete or truncated zlib stream")
+    if len(raw) % size:
         raise PayloadError(f"{key}: {len(raw)} bytes is not a whole number of items")
     return np.frombuffer(raw, dtype=dtype)
 
 
 def _coverage(obj: dict, n_cells: int | None) -> CoverageSummary:
-    cells = _unpack(obj, "cells", "<u4").astype(np.int64)
-    values = _unpack(obj, "values", "<f8").astype(np.float64)
+    max_items = MAX_ITEMS if n_cells is None else n_cells
+    cells = _unpack(obj, "cells", "<u4", max_items).astype(np.int64)
+    values = _unpack(obj, "values", "<f8", max_items).astype(np.float64)
     if len(cells) != len(values):
         raise PayloadError(f"{len(cells)} cells but {len(values)} values")
     if n_cells is not None and len(cells) and int(cells.max()) >= n_cells:
         raise PayloadError(f"cell index {int(cells.max())} outside the grid ({n_cells} cells)")
-    if not np.isfinite(values).all() or (values < 0).any():
-        raise PayloadError("values: expected finite numbers >= 0")
+    if (np.diff(cells) <= 0).any():
+        raise PayloadError("cells: expected strictly ascending indices")
+    if not np.isfinite(values).all() or (values < 0).any() or (values > 1).any():
+        raise PayloadError("values: expected remaining belief, finite numbers in [0, 1]")
     found_raw = obj.get("found")
     if not isinstance(found_raw, list):
         raise PayloadError("found: expected a list")
@@ -156,16 +178,19 @@ def decode(data: bytes, *, n_cells: int | None = None) -> Message:
         raise PayloadError(f"not JSON: {e}"[:120]) from None
     if not isinstance(obj, dict):
         raise PayloadError("expected a JSON object")
-    if obj.get("v") != VERSION:
+    v = obj.get("v")
+    if isinstance(v, bool) or not isinstance(v, int) or v != VERSION:  # true == 1 in Python
         raise PayloadError(f"unsupported payload version {obj.get('v')!r}"[:120])
     kind = obj.get("type")
     if kind == "state":
         return PeerState(id=_int(obj, "id"), t_s=_num(obj, "t_s"), seq=_int(obj, "seq"),
-                         p_xy_m=_point(obj, "p_xy_m"), v_xy_mps=_point(obj, "v_xy_mps"),
-                         goal_xy_m=_point(obj, "goal_xy_m", optional=True))
+                         p_xy_m=_point(obj, "p_xy_m", MAX_POS_M),
+                         v_xy_mps=_point(obj, "v_xy_mps", MAX_VEL_MPS),
+                         goal_xy_m=_point(obj, "goal_xy_m", MAX_POS_M, optional=True))
     if kind == "found":
         return TargetReport(vehicle=_int(obj, "vehicle"), key=_int(obj, "key", lo=-(2**62)),
-                            t_s=_num(obj, "t_s"), x_m=_num(obj, "x_m"), y_m=_num(obj, "y_m"))
+                            t_s=_num(obj, "t_s"), x_m=_num(obj, "x_m", MAX_POS_M),
+                            y_m=_num(obj, "y_m", MAX_POS_M))
     if kind == "coverage":
         return _coverage(obj, n_cells)
     raise PayloadError(f"unknown type {kind!r}"[:120])

@@ -107,6 +107,9 @@ class CoverageSync:
         self._next_snapshot_s = snapshot_period_s
         self.seq = 0
         self.merged = 0
+        #: summaries refused by incoming(): cells off the grid, or belief that is not
+        #: finite or not in [0, 1] (the codec refuses those too, given the grid's size)
+        self.refused = 0
 
     def record_found(self, key: int, t_s: float) -> bool:
         """This vehicle detected ``key``; False if the team already knew it."""
@@ -143,6 +146,15 @@ class CoverageSync:
     def incoming(self, s: CoverageSummary, belief: Belief) -> float:
         """Merge a peer's summary into the replica and the belief; the mass removed."""
         if s.vehicle == self.vehicle_id:
+            return 0.0
+        cells, values = np.asarray(s.cells), np.asarray(s.values, dtype=np.float64)
+        n = self.replica.values.size
+        ok = (cells.shape == values.shape and cells.ndim == 1
+              and (len(cells) == 0 or (cells.min() >= 0 and cells.max() < n))
+              and bool(np.isfinite(values).all()) and not (values < 0).any()
+              and not (values > 1).any())
+        if not ok:
+            self.refused += 1
             return 0.0
         self.merged += 1
         self.replica.merge(s)

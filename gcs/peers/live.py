@@ -24,8 +24,10 @@ def _free_tcp_port() -> int:
 
 
 @contextlib.contextmanager
-def peer_buses(mission, clock: Clock) -> Iterator[dict[int, PeerBus]]:
-    """{vehicle id: its bus} for the mission's vehicles; Zenoh sessions are closed on exit."""
+def peer_buses(mission, clock: Clock, *,
+               n_cells: int | None = None) -> Iterator[dict[int, PeerBus]]:
+    """{vehicle id: its bus} for the mission's vehicles; Zenoh sessions are closed on exit.
+    ``n_cells`` (the scene's) makes Zenoh buses refuse coverage cells off the grid."""
     ids = [v.id for v in mission.vehicles]
     net = mission.network
     if net is None or net.bus == "memory":
@@ -48,7 +50,7 @@ def peer_buses(mission, clock: Clock) -> Iterator[dict[int, PeerBus]]:
             cfg = ZenohBusConfig(vehicle_id=vid, mission=mission.name, key_prefix=z.key_prefix,
                                  mode=z.mode if explicit else "peer", listen=listen,
                                  connect=connect, config_file=z.config_file,
-                                 network=net.model)
+                                 network=net.model, n_cells=n_cells)
             buses[vid] = ZenohPeerBus(cfg, clock).open()
         yield buses
     finally:
