@@ -228,7 +228,7 @@ class MissionRunner:
                            out_dir=self.out_dir, speedup=self.speedup)
         self.recorder = self._journal()
         try:
-            with peer_buses(m, self.clock) as self._buses:
+            with peer_buses(m, self.clock, n_cells=self.scene.prior.size) as self._buses:
                 await self._open(result)
                 await self._fly(result)
             self.recorder.end(aborted=self.abort.is_set())

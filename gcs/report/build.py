@@ -5,8 +5,9 @@ process, aborted, the mission origin) and ``"vehicle_runs"``: per vehicle its au
 final phase, error, end reason, whether it was lost (its heartbeat stopped), detections
 and ``"link"`` statistics (messages in and out, setpoints sent and their mean rate
 during the search in mission time, command sends and retries, camera duplicates and
-recovered detections, malformed datagrams on its connection, and ``"signing"``: null,
-or the key id and the signing verdicts on its frames).
+recovered detections, messages dropped for impossible values, malformed datagrams on
+its connection, and ``"signing"``: null, or the key id and the signing verdicts on its
+frames).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def link_stats(agent, link, conn) -> dict:
         "acks_unmatched": cmd.acks_unmatched,
         "camera_detections": len(link.camera.seen), "camera_duplicates": link.camera.duplicates,
         "camera_recovered": link.camera.recovered,
-        "recovery_requests": st.recovery_requests,
+        "recovery_requests": st.recovery_requests, "rx_rejected": st.rx_rejected,
         "connection": conn.text, "connection_malformed": conn.counters.malformed,
         "connection_datagrams": conn.counters.datagrams,
         "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
