@@ -1,0 +1,34 @@
+"""The planner's plans are unchanged, bit for bit, by the step-latency work.
+
+Each case flies a small seeded scene in the fast-time simulator (1 and 3 vehicles,
+``lookahead`` and ``lookahead-paper``, a rough and a coarse prior) and compares
+every plan's goal, mode and gain, and the mission's detections and path lengths,
+with the sequences recorded before the optimisations (tests/planner/plan_sequences.py,
+data in tests/planner/data/plan_sequences.npz).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from plan_sequences import CASES, STORE, case_key, record  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def stored() -> dict[str, np.ndarray]:
+    with np.load(STORE) as z:
+        return {k: z[k] for k in z.files}
+
+
+@pytest.mark.parametrize(("mission", "planner", "n", "budget_s"), CASES,
+                         ids=[case_key(m, p, n) for m, p, n, _ in CASES])
+def test_plans_are_bit_identical_to_the_recorded_ones(stored, mission, planner, n, budget_s):
+    got = record(mission, planner, n, budget_s)
+    key = case_key(mission, planner, n)
+    for name, arr in got.items():
+        want = stored[f"{key}/{name}"]
+        assert arr.shape == want.shape, name
+        assert np.array_equal(arr, want), f"{key}: {name} differs"
