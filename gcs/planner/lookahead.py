@@ -81,17 +81,36 @@ class _Window:
             self.values[a0 - self.i0 : a1 - self.i0, b0 - self.j0 : b1 - self.j0] = block
         self.cell_m = c
 
-    def sweep_masks(self, samples: np.ndarray, side_m: float) -> np.ndarray:
-        """Union of footprint squares at samples (E, m, 2) -> bool masks (E, n, n)."""
-        c, h = self.cell_m, 0.5 * side_m
-        idx = np.arange(self.n)
-        j_lo = np.ceil((samples[..., 0] - h) / c - 0.5) - self.j0
-        j_hi = np.floor((samples[..., 0] + h) / c - 0.5) - self.j0
-        i_lo = np.ceil((samples[..., 1] - h) / c - 0.5) - self.i0
-        i_hi = np.floor((samples[..., 1] + h) / c - 0.5) - self.i0
-        rows = ((idx >= i_lo[..., None]) & (idx <= i_hi[..., None])).astype(np.float32)
-        cols = ((idx >= j_lo[..., None]) & (idx <= j_hi[..., None])).astype(np.float32)
-        return np.matmul(rows.transpose(0, 2, 1), cols) > 0.5
+    def edge_boxes(self, samples: np.ndarray, side_m: float, box: int) -> _Boxes:
+        """The union of the footprint squares at samples (E, m, 2) of each edge, clipped
+        to the window, as a ``box`` x ``box`` mask and the box's corner in window cells
+        (``box`` must hold an edge's squares; the corner is kept inside the window)."""
+        c, h, top = self.cell_m, 0.5 * side_m, self.n - 1
+        j_lo = np.maximum(np.ceil((samples[..., 0] - h) / c - 0.5) - self.j0, 0)
+        j_hi = np.minimum(np.floor((samples[..., 0] + h) / c - 0.5) - self.j0, top)
+        i_lo = np.maximum(np.ceil((samples[..., 1] - h) / c - 0.5) - self.i0, 0)
+        i_hi = np.minimum(np.floor((samples[..., 1] + h) / c - 0.5) - self.i0, top)
+        oi = np.minimum(i_lo.min(axis=1), self.n - box).astype(np.int64)
+        oj = np.minimum(j_lo.min(axis=1), self.n - box).astype(np.int64)
+        idx = np.arange(box)
+        rows = (idx >= (i_lo - oi[:, None])[..., None]) & (idx <= (i_hi - oi[:, None])[..., None])
+        cols = (idx >= (j_lo - oj[:, None])[..., None]) & (idx <= (j_hi - oj[:, None])[..., None])
+        mask = (rows[:, :, :, None] & cols[:, :, None, :]).any(axis=1)
+        return _Boxes(oi=oi, oj=oj, mask=mask)
+
+
+@dataclass(frozen=True)
+class _Boxes:
+    """Per edge: the corner (oi, oj) of its box in window cells and its swept mask."""
+
+    oi: np.ndarray  # (E,)
+    oj: np.ndarray  # (E,)
+    mask: np.ndarray  # (E, box, box) bool
+
+    def index(self) -> tuple[np.ndarray, np.ndarray]:
+        """Window row and column indices of every box cell, (E, box, 1) and (E, 1, box)."""
+        idx = np.arange(self.mask.shape[1])
+        return (self.oi[:, None] + idx)[:, :, None], (self.oj[:, None] + idx)[:, None, :]
 
 
 def _motion_samples(p: np.ndarray, v: np.ndarray, vs: np.ndarray, t_s: float, m: int) -> np.ndarray:
@@ -123,11 +142,14 @@ def expand_tree(
     v0 = max(params.vmax_mps, float(np.linalg.norm(root_v_mps)))
     reach = depth * T * v0
     win = _Window(grid, root_xy_m, reach + 0.5 * params.sensor_side_m, values, in_region)
+    # an edge moves at most v0 T: its box holds that and one footprint square
+    box = min(win.n, int(np.ceil(v0 * T / grid.cell_m))
+              + int(np.ceil(params.sensor_side_m / grid.cell_m)) + 2)
     # motion samples at most one cell apart, so the union of squares is a sweep
     m = max(2, int(np.ceil(v0 * T / grid.cell_m)))
     p = np.asarray(root_xy_m, dtype=np.float64)[None, :]
     v = np.asarray(root_v_mps, dtype=np.float64)[None, :]
-    swept = np.zeros((1, win.n, win.n), dtype=bool)
+    swept = np.zeros((1, win.n, win.n), dtype=bool)  # per branch: cells already counted
     alive = np.ones(1, dtype=bool)
     rewards, ends, dirs = [], [], []
     for d in range(depth):
@@ -137,16 +159,21 @@ def expand_tree(
         end = pr + 0.5 * (vr + vs) * T
         alive = np.repeat(alive, na) & (end[:, 0] >= 0) & (end[:, 0] < grid.width_m)
         alive &= (end[:, 1] >= 0) & (end[:, 1] < grid.height_m)
-        masks = win.sweep_masks(_motion_samples(pr, vr, vs, T, m), params.sensor_side_m)
-        parent = np.repeat(swept, na, axis=0)
-        new = masks & ~parent
+        boxes = win.edge_boxes(_motion_samples(pr, vr, vs, T, m), params.sensor_side_m, box)
+        rows, cols = boxes.index()
+        parent = np.arange(len(end)) // na
+        new_box = boxes.mask & ~swept[parent[:, None, None], rows, cols]
+        # the reward is summed over the whole window, exactly as when every edge had a
+        # window-sized mask: the same einsum on the same layout gives the same bits
+        new = np.zeros((len(end), win.n, win.n), dtype=bool)
+        new[np.arange(len(end))[:, None, None], rows, cols] = new_box
         r = np.einsum("eij,ij->e", new, win.values)
         rewards.append(np.where(alive, r * params.discount**d, -np.inf))
         ends.append(end)
         dirs.append(sel.reshape(-1))
         p, v = end, vs
         if d + 1 < depth:
-            swept = parent | masks
+            swept = swept[parent] | new
     return _best_branch(rewards, ends, dirs, na)
 
 

@@ -98,6 +98,7 @@ class RayCaster:
         parallel = np.abs(d) <= 1e-12
         self._edge = np.where(parallel, 1e30, np.where(d > 0, [grid.width_m, grid.height_m], 0.0))
         self._inv_d = np.where(parallel, 1.0, 1.0 / np.where(parallel, 1.0, d))
+        self._buffers: dict[int, tuple[np.ndarray, ...]] = {}
 
     @property
     def n_samples(self) -> int:
@@ -136,18 +137,39 @@ class RayCaster:
     def sums(
         self, pyramid: np.ndarray, points_xy_m: np.ndarray, region: HalfPlanes | None = None
     ) -> np.ndarray:
-        """Raw ray sums, shape (n_points, n_rays), for points of shape (n_points, 2)."""
+        """Raw ray sums, shape (n_points, n_rays), for points of shape (n_points, 2).
+
+        Works in scratch buffers kept per number of points (the tree asks for the same
+        few sizes at every step), so one caster must not be used by two threads at once.
+        """
         pts = np.asarray(points_xy_m, dtype=np.float64).reshape(-1, 2)
         t_exit = self.exit_distance(pts, region).astype(np.float32)
         p32 = pts.astype(np.float32)
-        x = p32[:, None, None, 0] * self._inv_cell + self._ox
-        y = p32[:, None, None, 1] * self._inv_cell + self._oy
-        flat = x.astype(np.int32)
-        flat += y.astype(np.int32) * self._cols
+        flat, tmp, vals, w, inside = self._scratch(len(pts))
+        # the float32 sample coordinates, truncated to int32 as they are cast
+        np.add((p32[:, 0, None] * self._inv_cell)[:, None, :], self._ox, out=flat,
+               casting="unsafe")
+        np.add((p32[:, 1, None] * self._inv_cell)[:, None, :], self._oy, out=tmp,
+               casting="unsafe")
+        np.multiply(tmp, self._cols, out=tmp)
+        flat += tmp
         flat += self._base
-        vals = np.take(pyramid, flat, mode="clip")
-        w = np.where(self._dist < t_exit[:, :, None], self._weight, np.float32(0.0))
+        np.take(pyramid, flat, mode="clip", out=vals)
+        np.less(self._dist, t_exit[:, :, None], out=inside)
+        np.multiply(inside, self._weight, out=w)  # the weight, 0 beyond the exit
         return np.einsum("prm,prm->pr", vals, w).astype(np.float64)
+
+    def _scratch(self, n_points: int) -> tuple[np.ndarray, ...]:
+        """(flat index, temporary, values, weights, inside) buffers of shape
+        (n_points, n_rays, n_samples), allocated once per ``n_points``."""
+        bufs = self._buffers.get(n_points)
+        if bufs is None:
+            shape = (n_points, *self._ox.shape)
+            bufs = (np.empty(shape, np.int32), np.empty(shape, np.int32),
+                    np.empty(shape, np.float32), np.empty(shape, np.float32),
+                    np.empty(shape, bool))
+            self._buffers[n_points] = bufs
+        return bufs
 
     def gains(
         self, pyramid: np.ndarray, points_xy_m: np.ndarray, region: HalfPlanes | None = None
