@@ -86,7 +86,7 @@ def breakdown(cells: int, steps: int, planner: str = "lookahead") -> dict[str, f
     spent: dict[str, float] = {}
     patches = [
         (rays.RayCaster, "gains", "ray gains"),
-        (lookahead._Window, "sweep_masks", "footprint sweeps"),
+        (lookahead._Window, "edge_boxes", "footprint sweeps"),
         (paper, "expand_tree", "lookahead tree (all)"),
         (paper, "plan_trajectory", "trajectory QP"),
     ]

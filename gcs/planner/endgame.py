@@ -90,8 +90,19 @@ def _sweep_span(j0: int, j1: int, c: float, side_m: float, length_m: float):
 class Slab:
     """One vehicle's share of the remaining work: a band of whole lanes."""
 
-    mask: np.ndarray  # (rows, cols) cells of the band
+    lines: np.ndarray  # bool per map column (split_x) or per row: the band's lines
+    split_x: bool  # the band is a range of columns (else of rows)
     along_x: bool  # direction of the lanes inside it (the band's long side)
+    has_work: bool  # whether any of the band's cells is active
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(rows, cols) cells of the band (built on demand: a full-map array)."""
+        if self.split_x:
+            return np.broadcast_to(self.lines[None, :], (self.shape[0], self.lines.size)).copy()
+        return np.broadcast_to(self.lines[:, None], (self.lines.size, self.shape[1])).copy()
+
+    shape: tuple[int, int] = (0, 0)  # the grid's
 
 
 def work_slab(
@@ -100,6 +111,8 @@ def work_slab(
     own_id: int,
     anchors_xy_m: Mapping[int, np.ndarray],
     side_m: float,
+    *,
+    per_line: np.ndarray | None = None,
 ) -> Slab:
     """Split the map across its long axis into one band per vehicle in ``anchors_xy_m``
     (own id included), each holding the same number of ``active`` cells, and return
@@ -111,13 +124,18 @@ def work_slab(
     same way and the ranking does not flicker as vehicles move. Every vehicle computes
     the split from the belief it holds; the bands follow the work as it is done, so a
     vehicle that finishes early takes lanes from its neighbours' edges.
+
+    ``per_line``: the number of active cells per column (if the map is split across
+    x) or per row, when the caller keeps it; ``active`` is then not read.
     """
     split_x = grid.width_m >= grid.height_m
     axis = 0 if split_x else 1
     order = sorted(anchors_xy_m, key=lambda k: (float(anchors_xy_m[k][axis]), k))
     rank, n = order.index(own_id), len(order)
     lane_cells = max(1, int(round(side_m / grid.cell_m)))
-    per_line = active.sum(axis=0 if split_x else 1).astype(np.float64)
+    if per_line is None:
+        per_line = active.sum(axis=0 if split_x else 1)
+    per_line = np.asarray(per_line).astype(np.float64)
     n_units = int(np.ceil(per_line.size / lane_cells))
     work = np.add.reduceat(per_line, np.arange(0, per_line.size, lane_cells))
     total = float(work.sum())
@@ -127,14 +145,10 @@ def work_slab(
         mid = np.cumsum(work) - 0.5 * work
         owner = np.minimum(np.floor(mid / total * n), n - 1).astype(int)
     mine = np.repeat(owner == rank, lane_cells)[: per_line.size]
-    mask = np.zeros(grid.shape, dtype=bool)
-    if split_x:
-        mask[:, mine] = True
-    else:
-        mask[mine, :] = True
     band_m = mine.sum() * grid.cell_m
     other_m = grid.height_m if split_x else grid.width_m
-    return Slab(mask=mask, along_x=(band_m >= other_m) == split_x)
+    return Slab(lines=mine, split_x=split_x, along_x=(band_m >= other_m) == split_x,
+                has_work=bool((per_line[mine] > 0).any()), shape=grid.shape)
 
 
 def best_segment(
@@ -176,3 +190,27 @@ def order_segments(
         p = b
     return np.asarray(route).reshape(-1, 2)
 
+
+
+class ActiveCells:
+    """The cells of a belief above ``floor`` and their counts per column and per row,
+    kept in step with the belief from its changed rectangles (integer counts: exact),
+    so that a step need not threshold the whole map."""
+
+    def __init__(self, values: np.ndarray, floor: float):
+        self.floor = floor
+        self.active = values > floor
+        self.per_col = self.active.sum(axis=0)
+        self.per_row = self.active.sum(axis=1)
+
+    @property
+    def count(self) -> int:
+        return int(self.per_col.sum())
+
+    def update(self, values: np.ndarray, rects: list[tuple[int, int, int, int]]) -> None:
+        for i0, i1, j0, j1 in rects:
+            new = values[i0:i1, j0:j1] > self.floor
+            old = self.active[i0:i1, j0:j1]
+            self.per_col[j0:j1] += new.sum(axis=0) - old.sum(axis=0)
+            self.per_row[i0:i1] += new.sum(axis=1) - old.sum(axis=1)
+            old[...] = new

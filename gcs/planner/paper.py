@@ -34,7 +34,7 @@ from scipy.ndimage import maximum_filter, uniform_filter
 from gcs.planner.base import Plan, VehicleState, other_peers
 from gcs.planner.belief import Belief
 from gcs.planner.config import SearchSettings
-from gcs.planner.endgame import best_segment, lane_segments, work_slab
+from gcs.planner.endgame import ActiveCells, Slab, best_segment, lane_segments, work_slab
 from gcs.planner.grid import Grid
 from gcs.planner.lookahead import TreeParams, TreeResult, expand_tree
 from gcs.planner.rays import HalfPlanes, RayCaster, RayPyramid
@@ -110,6 +110,7 @@ class LookaheadPlanner:
         )
         self._pyr: RayPyramid | None = None
         self._pyr_of: Belief | None = None
+        self._active: dict[float, ActiveCells] = {}  # per floor, for the endgame
 
     def step(
         self,
@@ -168,12 +169,15 @@ class LookaheadPlanner:
         work = self._work(p, peers, belief)
         if work is None:
             return None
-        field, floor, along = work
+        floor, slab = work
         route = self._route
-        if route is not None and not route.done and self._still_mine(peers, field, floor):
+        if route is not None and not route.done and self._still_mine(peers, belief, floor,
+                                                                      slab):
             plan = route.plan(now_s, state, mode="sweep")
             if plan is not None:
                 return plan
+        field = belief.values if slab is None else np.where(slab.mask, belief.values, 0.0)
+        along = None if slab is None else slab.along_x
         segments = lane_segments(self.grid, field, side, floor, along_x=along)
         entry, exit_, rate = best_segment(segments, p, side)
         if not self._sweeping:
@@ -185,45 +189,57 @@ class LookaheadPlanner:
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         return self._route.plan(now_s, state, mode="sweep")
 
-    def _work(self, p: np.ndarray, peers, belief: Belief):
-        """(field, floor, lanes along x?) of what to sweep next, or None if nothing is
-        left: the vehicle's own band, else (its band done) anywhere; first the cells
+    def _work(self, p: np.ndarray, peers, belief: Belief) -> tuple[float, Slab | None] | None:
+        """(floor, band) of what to sweep next, or None if nothing is left: the vehicle's
+        own band, else (its band done, or alone: band None) anywhere; first the cells
         above ``endgame_floor``, and once those are all swept, every cell still holding
-        belief (a target can hide in ground the prior rates near zero). Lane segments
-        are laid over ``field`` only when a new one must be chosen."""
+        belief (a target can hide in ground the prior rates near zero). The active cells
+        are kept incrementally (``ActiveCells``) and the band's field is built only when
+        lane segments must be laid, so a step that flies on reads no full-map array."""
         for floor in (self.settings.endgame_floor / belief.values.size, 0.0):
-            active = belief.values > floor
-            if not active.any():
+            cells = self._active.get(floor)
+            if cells is None:
+                cells = self._active[floor] = ActiveCells(belief.values, floor)
+            if cells.count == 0:
                 continue
             if peers:  # this vehicle's band of the work; lanes along the band's long side
                 known = {self.vehicle_id: p, **peers}
                 anchors = {k: self.starts_xy_m.get(k, q) for k, q in known.items()}
-                slab = work_slab(self.grid, active, self.vehicle_id, anchors,
-                                 self.settings.sensor_side_m)
-                if (active & slab.mask).any():
-                    return np.where(slab.mask, belief.values, 0.0), floor, slab.along_x
-            return belief.values, floor, None
+                split_x = self.grid.width_m >= self.grid.height_m
+                slab = work_slab(self.grid, cells.active, self.vehicle_id, anchors,
+                                 self.settings.sensor_side_m,
+                                 per_line=cells.per_col if split_x else cells.per_row)
+                if slab.has_work:
+                    return floor, slab
+            return floor, None
         return None
 
-    def _still_mine(self, peers, field: np.ndarray, floor: float) -> bool:
+    def _still_mine(self, peers, belief: Belief, floor: float, slab: Slab | None) -> bool:
         """Whether the segment being swept still ends on work of this vehicle's share
-        (``field``). Only peers change that: the share moves when they are first heard,
-        join or vanish, and one may sweep the lane's end. Alone, a vehicle flies every
-        segment it chose to its end."""
+        (its band ``slab``, None: the whole map). Only peers change that: the share moves
+        when they are first heard, join or vanish, and one may sweep the lane's end.
+        Alone, a vehicle flies every segment it chose to its end."""
         if not peers:
             return True
         end = self._route.waypoints[-1]
         rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
                                              self.settings.sensor_side_m)
-        return bool((field[rows, cols] > floor).any())
+        here = belief.values[rows, cols] > floor
+        if slab is not None:
+            here &= (slab.lines[cols][None, :] if slab.split_x else slab.lines[rows][:, None])
+        return bool(here.any())
 
     def _pyramid(self, belief: Belief) -> np.ndarray:
         """The ray pyramid of ``belief``, refreshed from its changed rectangles."""
         if self._pyr is None or self._pyr_of is not belief:
             self._pyr, self._pyr_of = RayPyramid(self.rays, belief.values), belief
             belief.take_dirty()
+            self._active.clear()
         else:
-            self._pyr.refresh(belief.values, belief.take_dirty())
+            rects = belief.take_dirty()
+            self._pyr.refresh(belief.values, rects)
+            for cells in self._active.values():
+                cells.update(belief.values, rects)
         return self._pyr.flat
 
     def _fallback_goal(self, field: np.ndarray, p: np.ndarray) -> np.ndarray | None:

@@ -89,3 +89,21 @@ def test_bands_follow_the_anchor_order_and_run_lanes_along_their_long_side():
     assert not slab.along_x  # a band about 53 m wide and 120 m tall: lanes run north
     alone = work_slab(grid, active, 2, {2: anchors[2]}, 5.0)
     assert alone.mask.all() and alone.along_x
+
+
+def test_active_cells_follow_the_belief_exactly():
+    from gcs.planner.endgame import ActiveCells
+
+    grid = Grid(40, 60, 1.0)
+    rng = np.random.default_rng(3)
+    belief = Belief(grid, rng.random(grid.shape), detection_probability=0.7)
+    floor = 0.5 / grid.rows / grid.cols
+    cells = ActiveCells(belief.values, floor)
+    belief.take_dirty()
+    for x, y in rng.random((40, 2)) * [60.0, 40.0]:
+        belief.observe(x, y, 5.0)
+        cells.update(belief.values, belief.take_dirty())
+        active = belief.values > floor
+        assert np.array_equal(cells.active, active)
+        assert np.array_equal(cells.per_col, active.sum(axis=0))
+        assert np.array_equal(cells.per_row, active.sum(axis=1))
