@@ -60,6 +60,8 @@ class AgentConfig:
     #: peers run in other processes, each with its own mission clock (``gcs agent``):
     #: their time stamps are moved onto this agent's clock (see ``Agent._on_my_clock``)
     peers_elsewhere: bool = False
+    #: after the link is lost mid-search, wait this long (mission s) for it to come back
+    link_regain_s: float = 60.0
 
     def __post_init__(self) -> None:
         if not self.setpoint_hz >= 10.0:
@@ -105,8 +107,11 @@ class AgentRecord:
     setpoints_kept_in: int = 0
     #: peers' coverage summaries merged into the belief (gcs.peers.crdt)
     coverage_merged: int = 0
-    #: the vehicle's heartbeat stopped mid-flight: its own failsafe has it now
+    #: the vehicle's heartbeat stopped mid-flight and did not come back in time
     lost: bool = False
+    #: link outages survived: lost_t_s, back_t_s (mission time), mode_back (the mode
+    #: the vehicle's failsafe had put it in)
+    link_outages: list[dict] = field(default_factory=list)
 
 
 class Agent:
@@ -165,7 +170,7 @@ class Agent:
             await _first(start.wait(), abort.wait())
             if not abort.is_set():
                 rec.phase = "search"
-                await self._search(abort)
+                await self._search_through_outages(abort)
         except asyncio.CancelledError:
             rec.error = rec.error or "cancelled"
             raise
@@ -190,6 +195,54 @@ class Agent:
                 with contextlib.suppress(Exception):
                     await self.ap.close()
         return rec
+
+    async def _search_through_outages(self, abort: asyncio.Event) -> None:
+        """Search; when the link drops (the vehicle takes its failsafe: PX4 holds once
+        setpoints stop, ArduPilot per its GCS failsafe), wait up to ``link_regain_s``
+        for it. Back in time: with enough battery take the vehicle back where it is and
+        search on; with too little, send it home. Not back: the vehicle is lost."""
+        rec = self.record
+        while True:
+            try:
+                await self._search(abort)
+                return
+            except VehicleLost:
+                t_lost = self.clock.now() - (self._t0 or 0.0)
+                rec.phase = "link lost"
+                log.warning("vehicle %d: link lost at t = %.1f s; waiting %g s for it",
+                            self.cfg.vehicle_id, t_lost, self.cfg.link_regain_s)
+                if not await self._link_back(abort):
+                    raise
+            t_back = self.clock.now() - (self._t0 or 0.0)
+            s = self.ap.state
+            rec.link_outages.append({"lost_t_s": t_lost, "back_t_s": t_back,
+                                     "mode_back": self.ap.mode_name(s)})
+            log.warning("vehicle %d: link back at t = %.1f s (%s, battery %s)",
+                        self.cfg.vehicle_id, t_back, self.ap.mode_name(s),
+                        "?" if s.battery_fraction is None else f"{s.battery_fraction:.0%}")
+            if s.battery_fraction is not None and s.battery_fraction < self.ap.min_battery:
+                rec.end_reason = (f"link back after an outage with battery "
+                                  f"{s.battery_fraction:.0%}, below the mission's minimum "
+                                  f"{self.ap.min_battery:.0%}: sent home")
+                return  # _come_home returns it (or leaves it landed)
+            await self._reenter()  # hold setpoints here, then control again
+            self.searcher.plan = None  # replan from where the failsafe left it
+            rec.phase = "search"
+
+    async def _link_back(self, abort: asyncio.Event) -> bool:
+        """Whether fresh heartbeats arrive within ``link_regain_s`` (False on abort)."""
+        link = self.ap.link
+        last = link.state.heartbeat_t_s
+        regained = asyncio.ensure_future(link.wait_for(
+            "heartbeat after the outage", lambda s: s.heartbeat_t_s != last,
+            self.cfg.link_regain_s))
+        aborted = asyncio.ensure_future(abort.wait())
+        try:
+            await asyncio.wait({regained, aborted}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            aborted.cancel()
+            regained.cancel()
+        return regained.done() and not regained.cancelled() and regained.exception() is None
 
     async def _reenter(self) -> asyncio.Task:
         """A resumed ground service takes the vehicle back where it is. Airborne (PX4

@@ -159,6 +159,8 @@ def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: floa
            "--speedup", repr(float(speedup)), "--start",
            f"{v.start_xy_m[0]!r},{v.start_xy_m[1]!r}",
            "--fov", repr(mission.run.camera_fov_deg)]
+    for start, duration in v.sim_link_outages:
+        cmd += ["--link-outage", f"{start!r}:{duration!r}"]
     for name, value in v.sim_params.items():
         cmd += ["--param", f"{name}={value!r}"]
     key_file = vehicle_key_file(mission.run, v)

@@ -72,3 +72,36 @@ def test_a_killed_vehicle_sim_is_noticed_its_region_absorbed_and_every_target_fo
     t_lost = lost["search_end_t_s"]
     late = [d for v in (1, 3) for d in runs[v]["detections"] if d["t_s"] > t_lost + 5.0]
     assert any(40.0 <= d["x_m"] <= 80.0 for d in late), late  # in its band of the map
+
+
+def test_a_10_s_link_outage_is_survived_and_the_search_goes_on(tmp_path):
+    """vehicle-sim cuts the radio link for 10 s mid-search (--link-outage, from the
+    mission's sim_link_outages): the vehicle takes its failsafe (PX4 holds once the
+    setpoints stop), the agent notices the lost heartbeat, and when the link returns it
+    takes the vehicle back and the search finishes with every target found. One vehicle,
+    so no peer can end the search while it is cut off."""
+    from test_run import gcs_run, two_vehicle_mission
+
+    two = two_vehicle_mission(tmp_path / "two.toml", "outage", budget_s=900.0)
+    text = two.read_text().replace("n_targets = 3", "n_targets = 12")  # a longer search
+    mission = tmp_path / "outage.toml"
+    mission.write_text(text[:text.index("[[vehicles]]\nid = 2")] + "sim_link_outages = "
+                       "[[30.0, 10.0]]\n")
+    out = tmp_path / "out"
+    proc = gcs_run(mission, out, speedup=SPEEDUP, timeout_s=240)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    r = json.loads((out / "report.json").read_text())
+    runs = {v["id"]: v for v in r["vehicle_runs"]}
+    v2 = runs[1]
+    assert len(v2["link_outages"]) == 1, proc.stderr[-2500:]
+    (outage,) = v2["link_outages"]
+    # the agent gives the link link_lost_s (5 s) before it calls it lost; back after ~10 s
+    assert 4.0 <= outage["back_t_s"] - outage["lost_t_s"] <= 10.0
+    assert outage["mode_back"] == "AUTO.LOITER"  # the failsafe's hold
+    assert "Failsafe" in proc.stderr or "link back" in proc.stderr
+    for v in runs.values():
+        assert v["error"] is None and not v["lost"], v
+        assert v["landed_at_end"] and not v["armed_at_end"]
+    assert r["targets_found"] == r["targets_total"]
+    # it searched on after the outage: samples well past the link's return
+    assert v2["search_end_t_s"] > outage["back_t_s"] + 5.0

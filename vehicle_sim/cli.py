@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--signing-key-file", type=str, default=None, metavar="PATH",
       help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
            "commands; timestamps are kept in PATH.timestamp")
+    a("--link-outage", action="append", default=[], metavar="START:DURATION",
+      help="fault injection: the radio link is dead (nothing sent, nothing received) for "
+           "DURATION seconds from START seconds of simulated time (repeatable)")
     a("--verbose", "-v", action="store_true", help="log debug messages")
     a("--version", action="store_true", help="print the version and exit")
     return p
@@ -153,7 +156,19 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]
     signing = _signing(args.signing_key_file)
-    return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing), speedup
+    outages = tuple(_outage(t) for t in args.link_outage)
+    return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing,
+                     link_outages=outages), speedup
+
+
+def _outage(text: str) -> tuple[float, float]:
+    what = "START:DURATION, seconds of simulated time (START >= 0, DURATION > 0)"
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise CliError("--link-outage", f"expected {what}, got {text!r}")
+    start = _float("--link-outage", parts[0], lo=0.0, what=what)
+    duration = _float("--link-outage", parts[1], lo=0.0, strict_lo=True, what=what)
+    return start, duration
 
 
 def _signing(path: str | None) -> tuple[SigningKey, TimestampStore] | None:

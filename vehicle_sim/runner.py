@@ -35,6 +35,8 @@ class SimConfig:
     dt_s: float = 0.02
     #: MAVLink signing: the key and its timestamps (None: signing off)
     signing: tuple[SigningKey, TimestampStore] | None = None
+    #: fault injection: (start, duration) in simulated seconds when the link is dead
+    link_outages: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -55,7 +57,8 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
     try:
         for k, spec in enumerate(cfg.conns):
             signing = None if cfg.signing is None else LinkSigning(*cfg.signing, link_id=k + 1)
-            state.links.append(await UdpLink(spec, clock.now, signing=signing).open())
+            state.links.append(await UdpLink(spec, clock.now, signing=signing,
+                                             outages=cfg.link_outages).open())
         for k, vc in enumerate(cfg.vehicles):
             link = state.links[0 if shared else k]
             v = SimVehicle(vc, cfg.scene)

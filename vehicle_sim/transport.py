@@ -88,10 +88,15 @@ class UdpLink(asyncio.DatagramProtocol):
     """One UDP socket serving one or more vehicle endpoints."""
 
     def __init__(self, spec: ConnSpec, now: Callable[[], float], *,
-                 signing: LinkSigning | None = None) -> None:
+                 signing: LinkSigning | None = None,
+                 outages: tuple[tuple[float, float], ...] = ()) -> None:
         self.spec = spec
         self.now = now
         self.signing = signing
+        #: fault injection (--link-outage): (start, duration) spans of simulated time
+        #: when nothing is sent or received, as if the radio link were cut
+        self.outages = outages
+        self.outage_dropped = 0
         self.endpoints: dict[int, VehicleEndpoint] = {}
         self.peers: OrderedDict[Addr, None] = OrderedDict()
         self.transport: asyncio.DatagramTransport | None = None
@@ -130,8 +135,17 @@ class UdpLink(asyncio.DatagramProtocol):
     def error_received(self, exc: Exception) -> None:  # e.g. ICMP port unreachable
         log.debug("udp error on %s: %s", self.spec, exc)
 
+    def _cut(self) -> bool:
+        if not self.outages:
+            return False
+        t = self.now()
+        if any(a <= t < a + d for a, d in self.outages):
+            self.outage_dropped += 1
+            return True
+        return False
+
     def send(self, buf: bytes) -> None:
-        if self.transport is None or self.transport.is_closing():
+        if self.transport is None or self.transport.is_closing() or self._cut():
             return
         if self.signing is not None:
             signed = self.signing.sign(buf)
@@ -145,6 +159,8 @@ class UdpLink(asyncio.DatagramProtocol):
             self.transport.sendto(buf, addr)
 
     def datagram_received(self, data: bytes, addr: Addr) -> None:  # asyncio callback
+        if self._cut():
+            return
         self.datagrams += 1
         msgs, bad = decode_datagram(data)
         if bad:

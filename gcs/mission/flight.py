@@ -20,6 +20,7 @@ snapshot_period_s = 10.0                # journal: belief snapshot every this mu
 autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
 connection = "udpin:0.0.0.0:14541"      # the GCS side; default with --sim: a free port
 sim_params = { COM_OF_LOSS_T = 2.0 }    # vehicle-sim --param values (--sim only)
+sim_link_outages = [[60.0, 10.0]]       # vehicle-sim --link-outage START:DURATION (--sim only)
 signing_key_file = "v1.key"             # this vehicle's own key, instead of run's
 ```
 
@@ -147,7 +148,7 @@ def check_shared_keys(path: Path, run: RunSpec, vehicles: Sequence[Any]) -> None
 def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict[str, Any]:
     """``autopilot``, ``connection`` and ``sim_params`` of one [[vehicles]] table."""
     out: dict[str, Any] = {"autopilot": "px4", "connection": None, "sim_params": {},
-                           "signing_key_file": None}
+                           "signing_key_file": None, "sim_link_outages": ()}
     if "autopilot" in table:
         v = table["autopilot"]
         if v not in AUTOPILOTS:
@@ -176,4 +177,18 @@ def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict
     if "signing_key_file" in table:
         out["signing_key_file"] = key_file_field(path, f"{prefix}.signing_key_file",
                                                  table["signing_key_file"])
+    if "sim_link_outages" in table:
+        spans = table["sim_link_outages"]
+
+        def number(x) -> bool:
+            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+        good = isinstance(spans, list) and all(
+            isinstance(sp, list) and len(sp) == 2 and all(map(number, sp)) and sp[0] >= 0
+            and sp[1] > 0 for sp in spans)
+        if not good:
+            raise MissionFileError(path, f"{prefix}.sim_link_outages",
+                                   "expected a list of [start_s, duration_s] (start >= 0, "
+                                   f"duration > 0), got {show(spans)}")
+        out["sim_link_outages"] = tuple((float(a), float(d)) for a, d in spans)
     return out

@@ -83,7 +83,8 @@ _VEHICLE_KEYS = {
     "id": f"an integer from 1 to {MAX_VEHICLE_ID}",
     "start": "[x_m, y_m], two finite numbers",
 }
-_VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params", "signing_key_file")
+_VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params", "signing_key_file",
+                     "sim_link_outages")
 #: planners that expand the lookahead tree (gcs.planner.registry)
 TREE_PLANNERS = ("lookahead", "lookahead-paper")
 
@@ -99,6 +100,8 @@ class VehicleSpec:
     sim_params: dict[str, float] = field(default_factory=dict)
     #: this vehicle's MAVLink signing key file, instead of [run]'s (gcs.mission.flight)
     signing_key_file: Path | None = None
+    #: --sim fault injection: (start, duration) of simulated time with the link cut
+    sim_link_outages: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
