@@ -135,3 +135,73 @@ def test_belief_lower_keeps_totals_and_dirty_rectangles():
     (rect,) = b.take_dirty()
     assert rect == (0, 3, 0, 6)
     assert b.lower(cells, np.zeros(3)) == 0.0  # idempotent
+
+
+def _partitioned_team(seed: int, snapshot_period_s: float):
+    """Four vehicles tick by tick (1 s): looks until t = 30, detections on both sides,
+    summaries delivered with 0-2 ticks of delay (so reordered) and sometimes twice, and
+    every summary between groups {1, 2} and {3, 4} dropped while 10 <= t < 25."""
+    grid, prior = _grid_belief()
+    ids, side = (1, 2, 3, 4), {1: 0, 2: 0, 3: 1, 4: 1}
+    beliefs = {v: Belief(grid, prior) for v in ids}
+    base = beliefs[1].values.reshape(-1).copy()
+    syncs = {v: CoverageSync(vehicle_id=v, base=beliefs[v].values, coverage_period_s=1.0,
+                             snapshot_period_s=snapshot_period_s) for v in ids}
+    finds = {3: [(2, 9)], 12: [(1, 7)], 14: [(3, 7)], 20: [(4, 8)]}  # t: (vehicle, key)
+    rng = random.Random(seed)
+    looked = np.zeros(grid.shape, dtype=bool)
+    flight: list[tuple[int, int, CoverageSummary]] = []
+    apart = None
+    for t in range(40):
+        cut = 10 <= t < 25
+        due = [m for m in flight if m[0] <= t]
+        flight = [m for m in flight if m[0] > t]
+        rng.shuffle(due)
+        for _, dst, s in due:
+            syncs[dst].incoming(s, beliefs[dst])
+        for v in ids:
+            if t < 30:
+                x, y = rng.uniform(0, 30), rng.uniform(0, 20)
+                beliefs[v].observe(x, y, 3.0)
+                looked[beliefs[v].footprint(x, y, 3.0)] = True
+            for who, key in finds.get(t, ()):
+                if who == v:
+                    syncs[v].record_found(key, float(t))
+            s = syncs[v].outgoing(float(t), beliefs[v])
+            for dst in ids:
+                if s is None or dst == v or (cut and side[dst] != side[v]):
+                    continue
+                for _ in range(2 if rng.random() < 0.2 else 1):
+                    flight.append((t + 1 + rng.randint(0, 2), dst, s))
+        if t == 24:
+            apart = {v: (syncs[v].replica.values.copy(), dict(syncs[v].replica.found))
+                     for v in ids}
+    return syncs, beliefs, base, looked.reshape(-1), apart
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_partition_that_heals_converges_through_snapshots(seed):
+    syncs, beliefs, base, looked, apart = _partitioned_team(seed, snapshot_period_s=5.0)
+    # apart, the two sides diverged: each lacks the other side's looks and detections
+    for a, b in ((1, 3), (3, 1)):
+        assert (apart[b][0] < apart[a][0]).any()
+    assert 8 not in apart[1][1] and apart[1][1][7].vehicle == 1
+    assert apart[3][1][7].vehicle == 3 and 8 in apart[4][1]
+    # healed: every replica the same, every look anyone made (pd = 1: a zero) in it,
+    # each target once with its earliest detection
+    ref = syncs[1].replica
+    for v, sync in syncs.items():
+        assert sync.replica.same_state(ref), v
+        assert np.array_equal(beliefs[v].values.reshape(-1), sync.replica.values)
+    assert np.array_equal(ref.values, np.where(looked, 0.0, base))
+    assert ref.found == {7: Detected(key=7, vehicle=1, t_s=12.0),
+                         8: Detected(key=8, vehicle=4, t_s=20.0),
+                         9: Detected(key=9, vehicle=2, t_s=3.0)}
+
+
+def test_without_snapshots_a_healed_partition_stays_apart():
+    """Deltas carry a vehicle's own news once, so what the partition dropped is only
+    repaired by snapshots: with none, the sides stay different after the heal."""
+    syncs, *_ = _partitioned_team(0, snapshot_period_s=1e9)
+    assert not syncs[1].replica.same_state(syncs[3].replica)
+    assert 8 not in syncs[1].replica.found
