@@ -68,6 +68,10 @@ class AgentConfig:
             raise ValueError(f"setpoint_hz must be at least 10, got {self.setpoint_hz}")
 
 
+#: a peer message stamped further ahead of this agent's clock than this is dropped
+MAX_AHEAD_S = 30.0
+
+
 class VehicleLost(ConnectionError):
     """The vehicle's heartbeat stopped: the link (or the vehicle) is gone."""
 
@@ -109,6 +113,8 @@ class AgentRecord:
     coverage_merged: int = 0
     #: the vehicle's heartbeat stopped mid-flight and did not come back in time
     lost: bool = False
+    #: peer messages stamped more than MAX_AHEAD_S ahead of this agent's clock, dropped
+    peer_stamps_refused: int = 0
     #: link outages survived: lost_t_s, back_t_s (mission time), mode_back (the mode
     #: the vehicle's failsafe had put it in)
     link_outages: list[dict] = field(default_factory=list)
@@ -458,7 +464,12 @@ class Agent:
         if self.cfg.peers_elsewhere:
             fresh = [self._on_my_clock(m, t) for m in fresh]
         msgs = self._held + fresh
-        self._held = [m for m in msgs if m.t_s >= t - 1e-9]
+        # stamped ahead of this clock (the next tick's, as in gcs.sim): held, but not
+        # for ever: a stamp far in the future is a broken or hostile peer (counted)
+        ahead = [m for m in msgs if m.t_s >= t - 1e-9]
+        self._held = [m for m in ahead if m.t_s <= t + MAX_AHEAD_S]
+        rec.peer_stamps_refused += len(ahead) - len(self._held)
+        msgs = [m for m in msgs if m.t_s <= t + MAX_AHEAD_S]
         for msg in msgs:
             if msg.t_s >= t - 1e-9:
                 continue

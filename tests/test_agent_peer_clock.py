@@ -67,3 +67,13 @@ def test_in_one_process_the_shared_clock_is_left_alone():
     assert 2 not in agent.searcher.peers
     agent._hear(130.5)
     assert agent.searcher.peers[2].t_s == 130.0
+
+
+def test_a_stamp_far_in_the_future_is_dropped_and_counted_not_held_for_ever():
+    agent, bus = _agent(peers_elsewhere=False)
+    bus.publish(_state(2, 1e300, 1))
+    bus.publish(_state(3, 100.5, 1))  # the next tick's: held as usual
+    agent._hear(100.0)
+    assert agent.record.peer_stamps_refused == 1 and len(agent._held) == 1
+    agent._hear(101.0)
+    assert 3 in agent.searcher.peers and 2 not in agent.searcher.peers and not agent._held

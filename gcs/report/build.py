@@ -102,6 +102,7 @@ def build_report(result) -> dict:
             "id": rec.vehicle_id, "autopilot": rec.autopilot, "phase": rec.phase,
             "error": rec.error, "end_reason": rec.end_reason, "lost": rec.lost,
             "link_outages": list(rec.link_outages),
+            "peer_stamps_refused": rec.peer_stamps_refused,
             "armed_at_end": link.state.armed, "landed_at_end": link.state.on_ground,
             "detections": [{"target": d.key, "t_s": d.t_s, "x_m": d.x_m, "y_m": d.y_m,
                             "lat_deg": d.lat_deg, "lon_deg": d.lon_deg, "label": d.label}
