@@ -24,6 +24,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -77,6 +78,10 @@ class RunResult:
     speedup: float = 1.0
     #: tlog time stamp (Unix seconds on the mission clock) of the search start, t = 0
     search_start_tlog_s: float | None = None
+    #: left behind when the run ended (a leak check): asyncio tasks other than the
+    #: runner's own, and threads other than the main one
+    tasks_left: int = 0
+    threads_left: int = 0
     #: clock times at which the mission was resumed from its journal (gcs.resume)
     resumed_clock_s: list[float] = field(default_factory=list)
     search_start_clock_s: float | None = None
@@ -251,6 +256,8 @@ class MissionRunner:
                     loop.remove_signal_handler(sig)
         result.aborted = self.abort.is_set()
         result.wall_s = perf_timer() - wall0
+        result.tasks_left = len([t for t in asyncio.all_tasks() if not t.done()]) - 1
+        result.threads_left = threading.active_count() - 1
         return result
 
     def _journal(self) -> JournalRecorder:

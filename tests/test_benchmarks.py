@@ -98,3 +98,14 @@ def test_scale_benchmark_runs(tmp_path):
                        "--speedup", "10", "--out", str(out)]) == 0
     text = out.read_text()
     assert "| 2 | 30 m | 2/2 |" in text
+
+
+@pytest.mark.integration
+def test_soak_benchmark_runs(tmp_path):
+    from benchmarks import soak
+
+    out = tmp_path / "r.md"
+    assert soak.main(["--hours", "0.01", "--speedup", "10", "--every-s", "0.5",
+                      "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "RSS slope" in text and "vehicle-sim processes alive after the run: 0" in text

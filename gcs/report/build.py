@@ -123,6 +123,7 @@ def build_report(result) -> dict:
                       "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
                       "search_start_tlog_s": result.search_start_tlog_s,
                       "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()},
+                      "tasks_left": result.tasks_left, "threads_left": result.threads_left,
                       "resumed": resumed_at(result)}
     metrics["vehicle_runs"] = runs
     return metrics
