@@ -10,6 +10,10 @@ The search loop runs at ``setpoint_hz`` on absolute deadlines. Each tick, as in
 position, camera detections are recorded once each, a plan is made when due, and the
 trajectory's position, velocity and acceleration are sent as
 SET_POSITION_TARGET_LOCAL_NED; then the vehicle's state is published to its peers.
+Every setpoint the agent streams (the hold before the search and the search's own)
+passes the safety envelope (gcs.safety) on its way out: ``_send`` is the one place that
+calls the adapter's ``send_setpoint``. Take-off, return and landing are autopilot
+commands, flown by the autopilot's own controller and limits.
 The search ends when every target is found (where the mission knows how many), the
 belief left is below ``belief_epsilon``, the vehicle has had nothing to search for
 ``idle_end_s``, the time budget is spent, or the operator aborts.
@@ -34,11 +38,8 @@ from gcs.link.commands import CommandRejected
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
-from gcs.safety import KeepIn
+from gcs.safety import Checked, CorrectionLog, SafetyEnvelope, Setpoint, predict
 from gcs.searcher import PeerState, Searcher
-
-#: search setpoints stay this far inside the map, whose edge autopilots treat as a fence
-KEEP_IN_MARGIN_M = 1.0
 
 log = logging.getLogger("gcs.agent")
 TargetKey = Callable[[CameraDetection, tuple[float, float, float]], int]
@@ -107,8 +108,8 @@ class AgentRecord:
     path_m: float = 0.0
     plan_modes: dict[str, int] = field(default_factory=dict)
     wgs84_path: list[tuple[float, float, float]] = field(default_factory=list)
-    #: search setpoints moved back inside the map (gcs.safety.KeepIn)
-    setpoints_kept_in: int = 0
+    #: setpoints the safety envelope corrected or refused, per kind (gcs.safety.KINDS)
+    safety: dict[str, int] = field(default_factory=dict)
     #: peers' coverage summaries merged into the belief (gcs.peers.crdt)
     coverage_merged: int = 0
     #: the vehicle's heartbeat stopped mid-flight and did not come back in time
@@ -123,7 +124,7 @@ class AgentRecord:
 class Agent:
     def __init__(self, *, config: AgentConfig, searcher: Searcher, adapter: Autopilot,
                  geo: GeoOrigin, bus: PeerBus, clock: Clock, target_key: TargetKey,
-                 coverage: CoverageSync | None = None) -> None:
+                 envelope: SafetyEnvelope, coverage: CoverageSync | None = None) -> None:
         self.cfg = config
         self.searcher = searcher
         self.ap = adapter
@@ -135,7 +136,7 @@ class Agent:
         self.frame: LocalFrame | None = None
         self.ready = asyncio.Event()
         self._t0: float | None = None
-        self._setpoint: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._hold: Setpoint | None = None
         self._streaming = False
         self._seq = 0
         self._last_local_t: float | None = None
@@ -144,7 +145,9 @@ class Agent:
         self._plan_task: asyncio.Future | None = None
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
-        self._keep_in = KeepIn.of_grid(searcher.belief.grid, KEEP_IN_MARGIN_M)
+        self.envelope = envelope
+        self.record.safety = envelope.counts  # the envelope counts, the report reads
+        self._safety_log = CorrectionLog(log, f"vehicle {config.vehicle_id}")
         #: the coverage/detection CRDT shared with the peers (missions with [network])
         self.coverage = coverage
         #: a resumed mission (gcs.resume): re-enter the flight where the vehicle is
@@ -310,9 +313,8 @@ class Agent:
 
     # ----- setpoints ---------------------------------------------------------------
     def _hold_here(self) -> None:
-        s = self.ap.state
-        x, y, _ = s.pos_ned_m
-        self._setpoint = (np.array([x, y, -self.cfg.search_alt_m]), np.zeros(3), np.zeros(3))
+        own = self._own_m()
+        self._hold = Setpoint.hold([own[0], own[1], self.cfg.search_alt_m])
         self._streaming = True
 
     async def _stream(self) -> None:
@@ -320,10 +322,40 @@ class Agent:
         period = 1.0 / self.cfg.setpoint_hz
         next_t = self.clock.now()
         while self._streaming and self.record.phase != "search":
-            p, v, a = self._setpoint
-            self.ap.send_setpoint(p, v, a)
+            self._send(self._hold)
             next_t += period
             await self.clock.sleep_until(next_t)
+
+    def _own_m(self) -> np.ndarray | None:
+        """Where the vehicle is: scene x, y and altitude above home (None: not known)."""
+        pos = self.ap.state.pos_ned_m
+        if pos is None:
+            return None
+        e, n, _ = self.frame.ned_to_scene(*pos)
+        return np.array([e, n, -pos[2]])
+
+    def _send(self, sp: Setpoint, t: float | None = None) -> Checked:
+        """The one way out for setpoints (scene frame): through the safety envelope, then
+        converted to the vehicle's NED frame. ``t`` (mission time, during the search)
+        brings in the peers heard, for the separation rule."""
+        env = self.envelope
+        peers = [] if t is None or env.min_separation_m is None else predict(
+            self.searcher.heard_peers(), t, min_separation_m=env.min_separation_m,
+            amax_mps2=env.separation_amax_mps2)
+        own_v = None
+        if self.ap.state.vel_ned_mps is not None:
+            vn, ve, vd = self.ap.state.vel_ned_mps
+            own_v = np.array([ve, vn, -vd])
+        checked = env.check(sp, now_s=t, own_m=self._own_m(), own_v_mps=own_v, peers=peers)
+        self._safety_log.note(self.clock.now(), checked.corrections)
+        out = checked.setpoint
+        if out is not None:
+            f = self.frame
+            p, v, a = out.p_m, out.v_mps, out.a_mps2
+            self.ap.send_setpoint(f.scene_to_ned(float(p[0]), float(p[1]),
+                                                 f.origin_u_m + float(p[2])),
+                                  enu_to_ned(*map(float, v)), enu_to_ned(*map(float, a)))
+        return checked
 
     def start_time(self, t0: float) -> None:
         """The common mission start (clock time) chosen by the runner."""
@@ -366,14 +398,13 @@ class Agent:
             self._plan_task = asyncio.ensure_future(asyncio.to_thread(sr.replan, t, state))
         self._idle(t, state)
         if sr.plan is None:
-            p, v, a = self._setpoint
-            self.ap.send_setpoint(p, v, a)
+            self._send(self._hold, t)
             return None
-        p, v, a, corrected = self._keep_in.apply(*sr.setpoint(t))
-        self.record.setpoints_kept_in += corrected
-        f = self.frame
-        pn = f.scene_to_ned(float(p[0]), float(p[1]), f.origin_u_m + cfg.search_alt_m)
-        self.ap.send_setpoint(pn, enu_to_ned(v[0], v[1], 0.0), enu_to_ned(a[0], a[1], 0.0))
+        p, v, a = sr.setpoint(t)
+        checked = self._send(Setpoint.of([p[0], p[1], cfg.search_alt_m], [v[0], v[1], 0.0],
+                                         [a[0], a[1], 0.0]), t)
+        if "separation" in checked.kinds:
+            sr.replan_soon()  # off its trajectory: the next plan starts where it is
         self._seq += 1
         self.bus.publish(PeerState(id=cfg.vehicle_id, t_s=t, seq=self._seq, p_xy_m=state.p_xy_m,
                                    v_xy_mps=state.v_xy_mps, goal_xy_m=sr.plan.goal_xy_m))

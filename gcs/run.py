@@ -57,6 +57,7 @@ from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
 from gcs.recorder import JournalRecorder, start_record
 from gcs.resume import ResumePlan, restore_agent, stop_pids
+from gcs.safety import live_envelope
 from gcs.searcher import Searcher
 
 READY_TIMEOUT_S = 120.0
@@ -312,9 +313,11 @@ class MissionRunner:
                 vehicle_id=v.id, base=searcher.belief.values,
                 coverage_period_s=m.network.coverage_period_s,
                 snapshot_period_s=m.network.snapshot_period_s)
+            envelope = live_envelope(m.safety, scene.grid, m.search, v.id,
+                                     1.0 / m.run.setpoint_hz)
             result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
                                        bus=self._buses[v.id], clock=self.clock,
-                                       target_key=key, coverage=coverage))
+                                       target_key=key, coverage=coverage, envelope=envelope))
             if resume is not None:
                 restore_agent(result.agents[-1], link, resume)
             self.recorder.watch(result.agents[-1], link)

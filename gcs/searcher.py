@@ -106,6 +106,15 @@ class Searcher:
             out[pid] = s.p_xy_m + age * s.v_xy_mps if age > 0 else s.p_xy_m
         return out
 
+    def heard_peers(self) -> list[tuple[PeerState, float]]:
+        """The latest state of every peer and when it arrived (``hear``'s ``now_s``), in id
+        order (the safety envelope's separation rule)."""
+        return [(s, self._heard_s.get(pid, s.t_s)) for pid, s in sorted(self.peers.items())]
+
+    def replan_soon(self) -> None:
+        """Make a plan due now (the envelope moved the vehicle off its trajectory)."""
+        self.plan_t_s = -np.inf
+
     def due(self, now_s: float) -> bool:
         if self.plan is None:
             return True

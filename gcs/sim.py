@@ -7,7 +7,11 @@ Vehicles follow their trajectories exactly (ideal tracking), sampled every
 2. each vehicle looks at its actual position: its belief is updated and the
    targets it sees (ground truth, which no planner reads) are recorded once;
 3. vehicles whose plan is due replan;
-4. each vehicle publishes its state.
+4. each vehicle publishes its state;
+5. each vehicle moves to its trajectory's next sample, through the safety envelope's
+   fast-time rules (``gcs.safety.sim_envelope``: separation from the peer states it has
+   heard, speed and acceleration limits, a geofence the mission gives). A vehicle the
+   separation rule moved off its trajectory replans on the next tick.
 
 The run ends when every target is found, when every vehicle has nothing left
 to search, or when the time budget is spent. Given the same inputs and seed
@@ -23,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs.mission.network import NetworkSpec
+from gcs.mission.safety import SafetySpec
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.simbus import LossyBus
 from gcs.planner.base import PlannerContext, VehicleState
@@ -30,6 +35,7 @@ from gcs.planner.belief import FoundTargets, targets_in_footprint
 from gcs.planner.config import SearchSettings
 from gcs.planner.grid import Grid
 from gcs.planner.registry import make_planner
+from gcs.safety import SafetyEnvelope, Setpoint, predict, sim_envelope
 from gcs.searcher import PeerState, Searcher
 
 Progress = Callable[[float, float, int, int], None]
@@ -70,6 +76,7 @@ class _Track:
     idle_since_s: float | None = None
     samples: list[tuple[float, float, float]] = field(default_factory=list)
     sync: CoverageSync | None = None
+    envelope: SafetyEnvelope | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -92,12 +99,14 @@ def simulate(
     timer: Callable[[], float] | None = None,
     progress: Progress | None = None,
     network: NetworkSpec | None = None,
+    safety: SafetySpec | None = SafetySpec(),  # noqa: B008 - frozen, so a safe default
 ) -> SimResult:
     """Fly one mission in simulated time and return its metrics (see gcs.metrics).
 
     With ``network`` the peer messages (states, and coverage/detection summaries merged
     as a CRDT) go through the seeded link emulator in simulated time; without it every
-    state arrives on the next tick, exactly as before.
+    state arrives on the next tick, exactly as before. ``safety`` (None: off) gives the
+    envelope's settings; each vehicle's counts are in ``metrics["vehicles"][k]["safety"]``.
     """
     rng = np.random.default_rng(seed)
     fleet = tuple(sorted(v.id for v in vehicles))
@@ -107,7 +116,10 @@ def simulate(
     for v in sorted(vehicles, key=_vid):
         ctx = PlannerContext(grid=grid, settings=settings, vehicle_id=v.id, prior=norm_prior,
                              fleet=fleet, starts_xy_m=starts)
-        tracks.append(_make_track(v, ctx, timer, network))
+        tr = _make_track(v, ctx, timer, network)
+        if safety is not None:
+            tr.envelope = sim_envelope(safety, grid, settings, v.id, dt_s)
+        tracks.append(tr)
     found = FoundTargets()
     bus = MemoryBus()
     lossy = None if network is None else LossyBus(
@@ -163,6 +175,9 @@ def simulate(
         step_s=[s for tr in tracks for s in tr.searcher.step_s] if timer else None,
         ideal=prior_rank_ideal(grid, norm_prior, targets_xy_m, settings.sensor_side_m),
     )
+    if safety is not None:
+        for row, tr in zip(metrics["vehicles"], tracks, strict=True):
+            row["safety"] = dict(tr.envelope.counts)
     if lossy is not None:
         metrics["network"] = _network_metrics(lossy, tracks, found)
     return SimResult(metrics=metrics, tracks={tr.id: np.array(tr.samples) for tr in tracks})
@@ -261,6 +276,25 @@ def _maybe_replan(tr: _Track, t: float) -> None:
 
 def _advance(tr: _Track, t: float) -> None:
     p, v, a = tr.searcher.setpoint(t)
+    if tr.envelope is not None:
+        p, v, a = _enveloped(tr, t, p, v, a)
     tr.path_m += float(np.hypot(*(p - tr.p)))
     tr.p, tr.v, tr.a = p, v, a
     tr.samples.append((t, float(p[0]), float(p[1])))
+
+
+def _enveloped(tr: _Track, t: float, p, v, a):
+    """The setpoint through the vehicle's envelope (the altitude is not modelled here)."""
+    env = tr.envelope
+    peers = [] if env.min_separation_m is None else predict(
+        tr.searcher.heard_peers(), t, min_separation_m=env.min_separation_m,
+        amax_mps2=env.separation_amax_mps2)
+    checked = env.check(Setpoint.of([p[0], p[1], 0.0], [v[0], v[1], 0.0], [a[0], a[1], 0.0]),
+                        now_s=t, own_m=np.array([tr.p[0], tr.p[1], 0.0]), own_v_mps=tr.v,
+                        own_t_s=t - env.tick_s, peers=peers)
+    if not checked.corrections:
+        return p, v, a
+    if "separation" in checked.kinds:
+        tr.searcher.replan_soon()
+    out = checked.setpoint
+    return out.p_m[:2].copy(), out.v_mps[:2].copy(), out.a_mps2[:2].copy()

@@ -17,6 +17,7 @@ from gcs.geo import GeoOrigin
 from gcs.mission import load_mission, load_mission_scene
 from gcs.peers.memory import MemoryPeerBus, TargetReport
 from gcs.run import make_searcher
+from gcs.safety import live_envelope
 from gcs.searcher import PeerState
 
 
@@ -28,7 +29,8 @@ def _agent(peers_elsewhere: bool) -> tuple[Agent, MemoryPeerBus]:
                       peers_elsewhere=peers_elsewhere)
     agent = Agent(config=cfg, searcher=make_searcher(m, scene, 1), adapter=SimpleNamespace(
         name="px4"), geo=GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2]),
-        bus=bus, clock=ManualClock(), target_key=lambda det, xyz: 0)
+        bus=bus, clock=ManualClock(), target_key=lambda det, xyz: 0,
+        envelope=live_envelope(m.safety, scene.grid, m.search, 1, 1.0 / cfg.setpoint_hz))
     return agent, bus
 
 

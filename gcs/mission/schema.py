@@ -22,6 +22,8 @@ sensor_side_m = 5.0
 seed = 0                      # a non-negative integer, default 0
 dt_s = 0.2                    # simulation tick, in [0.001, 1] seconds, default 0.2
 
+[safety]                      # optional: the setpoint envelope (gcs.mission.safety)
+
 [[vehicles]]                  # at least one
 id = 1                        # unique integers from 1 to 250
 start = [10.0, 0.5]           # [x_m, y_m] inside the scene's map
@@ -63,15 +65,21 @@ from gcs.mission.flight import (
 )
 from gcs.mission.generate import GeneratorParamError, check_generator_params, generate_scene
 from gcs.mission.network import NetworkSpec, ZenohSpec, parse_network, parse_zenoh
+from gcs.mission.safety import (
+    SafetySpec,
+    check_safety_mission,
+    check_safety_scene,
+    parse_safety,
+)
 from gcs.mission.scene import Scene, load_scene
 from gcs.planner.config import SearchSettings, check_field
 from gcs.planner.lookahead import MAX_LEVEL_CELLS, level_cells
 
-TABLES = ("mission", "scene", "search", "sim", "run", "network", "zenoh", "vehicles")
+TABLES = ("mission", "scene", "search", "sim", "run", "safety", "network", "zenoh", "vehicles")
 #: [[vehicles]] is required too, and checked with the vehicles
 _REQUIRED_TABLES = {t: f"a [{t}] table" for t in ("mission", "scene", "search")}
-_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[network]", "[zenoh]",
-                 "[[vehicles]]")
+_TABLES_SHOWN = ("[mission]", "[scene]", "[search]", "[sim]", "[run]", "[safety]", "[network]",
+                 "[zenoh]", "[[vehicles]]")
 REQUIRED_SEARCH_KEYS = ("planner", "lookahead_steps", "vmax_mps", "amax_mps2", "sensor_side_m")
 MAX_VEHICLE_ID = 250
 MAX_DT_S = 1.0
@@ -136,6 +144,8 @@ class Mission:
     #: None when the mission has no [network] table: ideal links (gcs.mission.network)
     network: NetworkSpec | None = None
     zenoh: ZenohSpec = field(default_factory=ZenohSpec)
+    #: the safety envelope's settings (gcs.mission.safety, gcs.safety)
+    safety: SafetySpec = field(default_factory=SafetySpec)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -310,10 +320,14 @@ def load_mission(path: str | PathLike[str]) -> Mission:
               else DEFAULT_ORIGIN)
     run = parse_run(p, _table(p, data, "run"))
     check_shared_keys(p, run, vehicles)
+    safety = parse_safety(p, _table(p, data, "safety"))
+    check_safety_mission(p, safety, run.search_alt_m(search.sensor_side_m),
+                         [v.start_xy_m for v in vehicles])
     network = (parse_network(p, data["network"], {v.id for v in vehicles})
                if "network" in data else None)
     zenoh = parse_zenoh(p, data.get("zenoh", {}))
     return Mission(
+        safety=safety,
         network=network,
         zenoh=zenoh,
         origin=origin,
@@ -352,6 +366,8 @@ def load_mission_scene(mission: Mission) -> Scene:
                 f"[0, {grid.height_m:g}) m, got [{x:g}, {y:g}]",
             )
     check_tree_size(mission.path, mission.search, scene.cell_m)
+    check_safety_scene(mission.path, mission.safety, grid.width_m, grid.height_m,
+                       [v.start_xy_m for v in mission.vehicles])
     return scene
 
 

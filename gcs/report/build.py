@@ -2,12 +2,13 @@
 
 Extra top-level fields beside the metrics: ``"run"`` (speedup, wall time, peak RSS of the
 process, aborted, the mission origin) and ``"vehicle_runs"``: per vehicle its autopilot,
-final phase, error, end reason, whether it was lost (its heartbeat stopped), detections
-and ``"link"`` statistics (messages in and out, setpoints sent and their mean rate
-during the search in mission time, command sends and retries, camera duplicates and
-recovered detections, messages dropped for impossible values, malformed datagrams on
-its connection, and ``"signing"``: null, or the key id and the signing verdicts on its
-frames).
+final phase, error, end reason, whether it was lost (its heartbeat stopped), detections,
+``"safety"`` (setpoints the safety envelope corrected or refused, per kind: nonfinite,
+fence, altitude, speed, accel, separation) and ``"link"`` statistics (messages in and
+out, setpoints sent and their mean rate during the search in mission time, command sends
+and retries, camera duplicates and recovered detections, messages dropped for impossible
+values, malformed datagrams on its connection, and ``"signing"``: null, or the key id and
+the signing verdicts on its frames).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import resource
 
 from gcs.metrics import build_metrics, prior_rank_ideal
 from gcs.planner.belief import FoundTargets
+from gcs.safety import KINDS
 
 
 def mission_found(agents) -> FoundTargets:
@@ -109,7 +111,8 @@ def build_report(result) -> dict:
                            for d in rec.detections],
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
-            "setpoints_kept_in": rec.setpoints_kept_in,
+            # setpoints the safety envelope corrected or refused, per kind (gcs.safety)
+            "safety": {k: rec.safety.get(k, 0) for k in KINDS},
             "coverage_merged": rec.coverage_merged,
             # the Zenoh bus counts what it received, dropped as malformed or emulated away
             "peer_bus": vars(a.bus.stats).copy() if hasattr(a.bus, "stats") else None,

@@ -179,8 +179,8 @@ BAD = [
     (
         [(SIM, SIM + "\n[extra]\nx = 1\n")],
         "extra",
-        "unknown table; expected one of [mission], [scene], [search], [sim], [run], [network], "
-        "[zenoh], [[vehicles]]",
+        "unknown table; expected one of [mission], [scene], [search], [sim], [run], [safety], "
+        "[network], [zenoh], [[vehicles]]",
     ),
     (
         [("time_budget_s = 3600.0\n", "")],

@@ -53,6 +53,7 @@ def record(mission_file: str, planner: str, n: int, budget_s: float) -> dict[str
             settings=replace(mission.search, planner=planner),
             vehicles=fleet_for(mission, scene, n), time_budget_s=budget_s,
             dt_s=mission.sim.dt_s, seed=mission.sim.seed, mission_name=mission.name,
+            safety=None,  # the planner's own plans: the envelope's separation moves vehicles
         )
     finally:
         LookaheadPlanner.step = original
