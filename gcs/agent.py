@@ -403,7 +403,7 @@ class Agent:
         p, v, a = sr.setpoint(t)
         checked = self._send(Setpoint.of([p[0], p[1], cfg.search_alt_m], [v[0], v[1], 0.0],
                                          [a[0], a[1], 0.0]), t)
-        if "separation" in checked.kinds:
+        if {"separation", "nonfinite"} & set(checked.kinds):
             sr.replan_soon()  # off its trajectory: the next plan starts where it is
         self._seq += 1
         self.bus.publish(PeerState(id=cfg.vehicle_id, t_s=t, seq=self._seq, p_xy_m=state.p_xy_m,

@@ -57,7 +57,7 @@ from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
 from gcs.recorder import JournalRecorder, start_record
 from gcs.resume import ResumePlan, restore_agent, stop_pids
-from gcs.safety import live_envelope
+from gcs.safety import live_envelope, prior_inside
 from gcs.searcher import Searcher
 
 READY_TIMEOUT_S = 120.0
@@ -140,8 +140,7 @@ def make_searcher(mission: Mission, scene: Scene, vehicle_id: int,
     (default ``mission``): ids and start points, which rank the endgame's work bands."""
     settings = mission.search
     everyone = (fleet_mission or mission).vehicles
-    prior = np.asarray(scene.prior, dtype=np.float64)
-    prior = prior / prior.sum()
+    prior = prior_inside(scene.prior, scene.grid, mission.safety)
     fleet = tuple(sorted(v.id for v in everyone))
     starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in everyone}
     ctx = PlannerContext(grid=scene.grid, settings=settings, vehicle_id=vehicle_id, prior=prior,

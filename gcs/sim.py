@@ -11,7 +11,8 @@ Vehicles follow their trajectories exactly (ideal tracking), sampled every
 5. each vehicle moves to its trajectory's next sample, through the safety envelope's
    fast-time rules (``gcs.safety.sim_envelope``: separation from the peer states it has
    heard, speed and acceleration limits, a geofence the mission gives). A vehicle the
-   separation rule moved off its trajectory replans on the next tick.
+   separation rule moved off its trajectory, or whose setpoint was refused as not
+   finite, replans on the next tick.
 
 The run ends when every target is found, when every vehicle has nothing left
 to search, or when the time budget is spent. Given the same inputs and seed
@@ -35,7 +36,7 @@ from gcs.planner.belief import FoundTargets, targets_in_footprint
 from gcs.planner.config import SearchSettings
 from gcs.planner.grid import Grid
 from gcs.planner.registry import make_planner
-from gcs.safety import SafetyEnvelope, Setpoint, predict, sim_envelope
+from gcs.safety import SafetyEnvelope, Setpoint, predict, prior_inside, sim_envelope
 from gcs.searcher import PeerState, Searcher
 
 Progress = Callable[[float, float, int, int], None]
@@ -112,9 +113,10 @@ def simulate(
     fleet = tuple(sorted(v.id for v in vehicles))
     starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in vehicles}
     norm_prior = np.asarray(prior, dtype=np.float64) / float(np.sum(prior))
+    search_prior = prior_inside(prior, grid, safety)  # norm_prior without a geofence
     tracks = []
     for v in sorted(vehicles, key=_vid):
-        ctx = PlannerContext(grid=grid, settings=settings, vehicle_id=v.id, prior=norm_prior,
+        ctx = PlannerContext(grid=grid, settings=settings, vehicle_id=v.id, prior=search_prior,
                              fleet=fleet, starts_xy_m=starts)
         tr = _make_track(v, ctx, timer, network)
         if safety is not None:
@@ -294,7 +296,7 @@ def _enveloped(tr: _Track, t: float, p, v, a):
                         own_t_s=t - env.tick_s, peers=peers)
     if not checked.corrections:
         return p, v, a
-    if "separation" in checked.kinds:
+    if {"separation", "nonfinite"} & set(checked.kinds):
         tr.searcher.replan_soon()
     out = checked.setpoint
     return out.p_m[:2].copy(), out.v_mps[:2].copy(), out.a_mps2[:2].copy()

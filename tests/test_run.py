@@ -74,9 +74,11 @@ def demo_variant(tmp: Path, autopilots: dict[int, str]) -> Path:
 
 
 def two_vehicle_mission(path: Path, name: str, *, budget_s: float = 600.0, tables: str = "",
-                        vehicle2: str = "") -> Path:
-    """A 40 m x 30 m blobs scene with 3 targets and two vehicles, plus ``tables`` (TOML
-    tables before the vehicles) and ``vehicle2`` (extra keys of vehicle 2)."""
+                        vehicle2: str = "",
+                        starts: tuple = ((10.0, 2.5), (30.0, 2.5))) -> Path:
+    """A 40 m x 30 m blobs scene with 3 targets and two vehicles (at ``starts``), plus
+    ``tables`` (TOML tables before the vehicles) and ``vehicle2`` (extra keys of vehicle 2)."""
+    (x1, y1), (x2, y2) = starts
     path.write_text(f"""
 [mission]
 name = "{name}"
@@ -98,10 +100,10 @@ sensor_side_m = 5.0
 {tables}
 [[vehicles]]
 id = 1
-start = [10.0, 2.5]
+start = [{x1!r}, {y1!r}]
 [[vehicles]]
 id = 2
-start = [30.0, 2.5]
+start = [{x2!r}, {y2!r}]
 {vehicle2}
 """)
     return path

@@ -402,3 +402,18 @@ def test_corrections_are_logged_one_line_at_most_every_period_per_kind(caplog):
     assert lines[0].startswith("vehicle 3: safety: fence: (45.00, 15.00) moved 6.00 m inside")
     assert lines[1].endswith("(+29 more since the last line)")
     assert env.counts["fence"] == 31
+
+
+def test_a_mission_geofence_is_the_search_area_and_without_one_the_prior_is_unchanged():
+    from gcs.mission.safety import SafetySpec
+    from gcs.planner.grid import Grid
+    from gcs.safety import prior_inside
+
+    grid = Grid(30, 40, 1.0)
+    prior = np.random.default_rng(1).uniform(0.5, 1.0, size=grid.shape)
+    assert np.array_equal(prior_inside(prior, grid, SafetySpec()), prior / prior.sum())
+    assert np.array_equal(prior_inside(prior, grid, None), prior / prior.sum())
+    inside = prior_inside(prior, grid, SafetySpec(geofence=tuple(U)))
+    assert inside.sum() == pytest.approx(1.0)
+    assert not inside[12:, 11:29].any()  # the notch: y > 12, 11 < x < 29 (cell centres)
+    assert (inside[:10] > 0).all() and (inside[:, :10] > 0).all()

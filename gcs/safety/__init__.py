@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from gcs.safety.envelope import (
     KINDS,
     Checked,
@@ -29,7 +31,7 @@ if TYPE_CHECKING:
 
 __all__ = ["KINDS", "Checked", "Correction", "CorrectionLog", "Fence", "Peer", "PolygonError",
            "SafetyEnvelope", "Setpoint", "check_polygon", "live_envelope", "mission_fence",
-           "predict", "sim_envelope"]
+           "predict", "prior_inside", "sim_envelope"]
 
 
 def mission_fence(spec: SafetySpec, grid: Grid) -> Fence:
@@ -37,6 +39,23 @@ def mission_fence(spec: SafetySpec, grid: Grid) -> Fence:
     if spec.geofence is not None:
         return Fence.polygon(spec.geofence, spec.fence_margin_m)
     return Fence.rectangle(grid.width_m, grid.height_m, spec.fence_margin_m)
+
+
+def prior_inside(prior: np.ndarray, grid: Grid, spec: SafetySpec | None) -> np.ndarray:
+    """The prior the planners search: with a mission geofence, cells whose centre lies
+    outside the polygon hold nothing (no vehicle may fly there; the camera may still see
+    them from inside, and a target seen there still counts). Normalised to sum 1; without a
+    geofence (or if it holds no cell centre) the prior, normalised, as it was."""
+    p = np.asarray(prior, dtype=np.float64)
+    p = p / p.sum()
+    if spec is None or spec.geofence is None:
+        return p
+    fence = Fence.polygon(spec.geofence, 0.0)
+    x, y = grid.centres
+    inside = fence.contains_many(np.stack([x.ravel(), y.ravel()], axis=1)).reshape(p.shape)
+    masked = np.where(inside, p, 0.0)
+    total = float(masked.sum())
+    return p if total <= 0 else masked / total
 
 
 def live_envelope(spec: SafetySpec, grid: Grid, search: SearchSettings, vehicle_id: int,

@@ -23,6 +23,7 @@ logging): the caller logs the corrections it returns (:class:`CorrectionLog`).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -57,8 +58,8 @@ class Setpoint:
         return cls.of(p, np.zeros(3), np.zeros(3))
 
     def finite(self) -> bool:
-        return bool(np.isfinite(self.p_m).all() and np.isfinite(self.v_mps).all()
-                    and np.isfinite(self.a_mps2).all())
+        return all(map(math.isfinite, (*self.p_m.tolist(), *self.v_mps.tolist(),
+                                       *self.a_mps2.tolist())))
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,7 @@ def _drop_outward(x: np.ndarray, normals: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def _clip_norm(x: np.ndarray, limit: float) -> tuple[np.ndarray, float]:
-    n = float(np.linalg.norm(x))
+    n = math.sqrt(sum(c * c for c in x.tolist()))
     if n <= limit * (1.0 + LIMIT_REL_TOL):
         return x, n
     return x * (limit / n), n
@@ -161,7 +162,7 @@ class SafetyEnvelope:
             p, v, a = self._fence(p, v, a, fixes)
         if self.min_alt_m is not None or self.max_alt_m is not None:
             p, v, a = self._altitude(p, v, a, fixes)
-        if sep_on:
+        if sep_on and fixes:  # untouched, the step keeps clear of every disc (separate)
             who = violates(own[:2], p[:2], peers)
             if who is not None:
                 p, v, a = np.array([own[0], own[1], p[2]]), np.zeros(3), np.zeros(3)

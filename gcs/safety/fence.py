@@ -153,6 +153,16 @@ class Fence:
         on_boundary = dmin <= TOL_M
         return (dmin >= self.margin_m - TOL_M) & (self._inside_polygon(x) | on_boundary)
 
+    def contains_many(self, x: np.ndarray) -> np.ndarray:
+        """Which of the points (m, 2) lie inside the polygon (closed; margin ignored)."""
+        x = np.asarray(x, dtype=np.float64).reshape(-1, 2)
+        out = np.empty(len(x), dtype=bool)
+        for k in range(0, len(x), 4096):  # bounded memory for big maps
+            part = x[k:k + 4096]
+            _, d = self._nearest_on_edges(part)
+            out[k:k + 4096] = self._inside_polygon(part) | (d.min(axis=1) <= TOL_M)
+        return out
+
     def allows(self, p_xy_m: np.ndarray) -> bool:
         """Is the point inside the polygon and at least the margin from its edges?"""
         return bool(self._allowed(np.asarray(p_xy_m, dtype=np.float64).reshape(1, 2))[0])

@@ -29,6 +29,7 @@ pass unchanged, bit for bit.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -111,16 +112,17 @@ def predict(heard: Iterable[tuple], now_s: float, *, min_separation_m: float,
     amax age^2 / 2 (at the maximum age, 4 m at 2 m/s^2)."""
     out = []
     for s, heard_s in heard:
-        p, v = np.asarray(s.p_xy_m, dtype=np.float64), np.asarray(s.v_xy_mps, dtype=np.float64)
-        if not (np.isfinite(p).all() and np.isfinite(v).all() and np.isfinite(s.t_s)
-                and np.isfinite(heard_s)):
+        px, py = np.asarray(s.p_xy_m, dtype=np.float64).tolist()
+        vx, vy = np.asarray(s.v_xy_mps, dtype=np.float64).tolist()
+        if not all(map(math.isfinite, (px, py, vx, vy, float(s.t_s), float(heard_s)))):
             continue
         age = state_age_s(now_s, s.t_s, heard_s)
         if age > MAX_AGE_S:
             continue
-        q = p + min(age, EXTRAPOLATE_MAX_S) * v if age > 0 else p
+        ahead = min(age, EXTRAPOLATE_MAX_S)
         buffer = max(MIN_BUFFER_M, 0.5 * amax_mps2 * age * age)
-        out.append(Peer(id=s.id, p_xy_m=p, v_xy_mps=v, then_s=now_s - age, q_xy_m=q,
+        out.append(Peer(id=s.id, p_xy_m=np.array([px, py]), v_xy_mps=np.array([vx, vy]),
+                        then_s=now_s - age, q_xy_m=np.array([px + ahead * vx, py + ahead * vy]),
                         radius_m=min_separation_m + buffer))
     return sorted(out, key=lambda peer: peer.id)
 
@@ -169,8 +171,11 @@ def separate(own_id: int, now_s: float, p_xy_m: np.ndarray, s_xy_m: np.ndarray,
     p = np.asarray(p_xy_m, dtype=np.float64)
     s, v, a = (np.asarray(x, dtype=np.float64) for x in (s_xy_m, v_xy_mps, a_xy_mps2))
     action, who = None, None
+    step = math.hypot(float(s[0] - p[0]), float(s[1] - p[1]))
     for peer in peers:
-        rho = float(np.hypot(*(p - peer.q_xy_m)))
+        rho = math.hypot(float(p[0] - peer.q_xy_m[0]), float(p[1] - peer.q_xy_m[1]))
+        if rho >= peer.radius_m + BAND_M + step:
+            continue  # out of reach of this step: the common case, decided cheaply
         inside = rho < peer.radius_m
         enters = not inside and _dist_to_segment(peer.q_xy_m, p, s) < peer.radius_m
         if not (inside or enters or rho < peer.radius_m + BAND_M):
