@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink import mavutil
 
-from benchmarks.machine import header
+from benchmarks.machine import command_line, emit, header
 from gcs.mission import load_mission, load_mission_scene
 from gcs.sim import fleet_for, simulate
 
@@ -90,8 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                        f"{r['targets_total']} | {r['working_time_s']:.1f} | "
                        f"{ideal['working_time_s']:.1f} | {100 * gap:+.1f}% |")
         print(summary[-1], flush=True)
-    cmd = "python -m benchmarks.full_stack " + " ".join(argv if argv is not None
-                                                         else sys.argv[1:])
+    cmd = command_line("benchmarks.full_stack", argv)
     text = "\n".join([
         "# Full stack at speed-up: setpoint stream in simulated time", "",
         header(cmd.strip()), "",
@@ -103,10 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         "| deficit s |", "|---|---|---|---|---|---|---|---|---|", *rows, "",
         "| speed-up | wall s | found | working time s | gcs simulate s | gap |",
         "|---|---|---|---|---|---|", *summary, ""])
-    if args.out:
-        args.out.write_text(text)
-    else:
-        print(text)
+    emit(text, args.out)
     return 0
 
 

@@ -37,3 +37,16 @@ def single_thread() -> None:
     """Pin BLAS/OpenMP pools to one thread (call before heavy numpy work)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+
+
+def command_line(module: str, argv: list[str] | None) -> str:
+    """How the benchmark was run, for its header: ``python -m MODULE ARGS``."""
+    return " ".join(["python -m", module, *(argv if argv is not None else sys.argv[1:])])
+
+
+def emit(text: str, out: Path | None) -> None:
+    """Write the markdown results to ``out``, or print them."""
+    if out:
+        out.write_text(text)
+    else:
+        print(text)

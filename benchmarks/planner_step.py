@@ -27,7 +27,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from benchmarks.machine import header, single_thread
+from benchmarks.machine import command_line, emit, header, single_thread
 
 single_thread()
 
@@ -160,8 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             b = r["parts"]
             parts.append(f"| {n}x{n} | {planner} | "
                          + " | ".join(f"{b.get(k, 0.0):.2f}" for k in _PARTS) + " |")
-    flags = argv if argv is not None else sys.argv[1:]
-    cmd = "python -m benchmarks.planner_step " + " ".join(flags)
+    cmd = command_line("benchmarks.planner_step", argv)
     text = "\n".join(
         [
             "# Planner step latency and memory (one core)",
@@ -185,10 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             "",
         ]
     )
-    if args.out:
-        args.out.write_text(text)
-    else:
-        print(text)
+    emit(text, args.out)
     return 0
 
 

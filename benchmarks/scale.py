@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.full_stack import setpoint_times
-from benchmarks.machine import header
+from benchmarks.machine import command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 TICKS = os.sysconf("SC_CLK_TCK")
@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             rows.append(row(run_fleet(n, args.search_s, args.map_m, Path(tmp), args.speedup)))
         print(rows[-1], flush=True)
-    cmd = "python -m benchmarks.scale " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = command_line("benchmarks.scale", argv)
     text = "\n".join([
         "# Fleet scale on one machine (agents as processes)", "",
         header(cmd.strip()), "",
@@ -211,10 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         "| vehicles | map | ok | wall s | late (mean) | late (worst) | longest gap ms "
         "| CPU / vehicle | Zenoh kB/s tx / rx | step p50 / p99 ms | RSS MB |",
         "|---|---|---|---|---|---|---|---|---|---|---|", *rows, ""])
-    if args.out:
-        args.out.write_text(text)
-    else:
-        print(text)
+    emit(text, args.out)
     return 0
 
 

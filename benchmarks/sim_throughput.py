@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from benchmarks.machine import header, single_thread
+from benchmarks.machine import command_line, emit, header, single_thread
 
 single_thread()
 
@@ -81,8 +81,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"{ratio:.0f}x | {'met' if ratio >= GOAL_SPEEDUP else 'missed'} |")
         print(rows[-1], flush=True)
     lines = ["# Fast-time simulation throughput", "",
-             header("python -m benchmarks.sim_throughput "
-                    + " ".join(argv if argv is not None else sys.argv[1:])), "",
+             header(command_line("benchmarks.sim_throughput", argv)), "",
              f"Goal: a {args.vehicles}-vehicle paper mission at least {GOAL_SPEEDUP:.0f}x "
              "faster than mission time (speed-up = mission time / median wall time).", "",
              "| scene | vehicles | mission s | found | runs | wall s (min) | wall s (median) "
@@ -95,10 +94,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{GOAL_SUITE_S:.0f} s: {verdict}.", ""]
         print(lines[-2], flush=True)
     text = "\n".join(lines)
-    if args.out:
-        args.out.write_text(text)
-    else:
-        print(text)
+    emit(text, args.out)
     return 0
 
 

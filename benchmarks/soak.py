@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.machine import header
+from benchmarks.machine import command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     marks = np.linspace(0, len(in_search) - 1, 7).astype(int)
     table = [f"| {in_search[k, 0]:.0f} | {in_search[k, 1]:.1f} | {in_search[k, 2]:.0f} | "
              f"{in_search[k, 3]:.0f} |" for k in marks]
-    cmd = "python -m benchmarks.soak " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = command_line("benchmarks.soak", argv)
     ends = ", ".join(f"{v['id']}: {v['error'] or v['end_reason']}" for v in runs)
     text = "\n".join([
         "# Soak: a long gcs run --sim on lossy links", "", header(cmd.strip()), "",
@@ -146,10 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{report['run']['threads_left']} thread(s) besides its own; vehicle-sim processes "
         f"alive after the run: {left}", "",
         "| mission s | RSS MB | threads | fds |", "|---|---|---|---|", *table, ""])
-    if args.out:
-        args.out.write_text(text)
-    else:
-        print(text)
+    emit(text, args.out)
     return 0
 
 
