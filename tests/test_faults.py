@@ -14,8 +14,8 @@ import pytest
 from test_run import ROOT, child_env
 
 pytestmark = pytest.mark.integration
-# speedup 5: a kill makes the machine busy (the dead vehicle's agent keeps trying), and
-# the survivors must not trip PX4's 1 s setpoint-loss failsafe on a shared 2-core box
+# speedup 5: the survivors must not trip PX4's 1 s setpoint-loss failsafe (0.2 s wall)
+# on a shared 2-core machine
 SPEEDUP = 5
 
 
@@ -36,12 +36,17 @@ def sim_pid(out: Path, sysid: int) -> int:
 
 
 def test_a_killed_vehicle_sim_is_noticed_its_region_absorbed_and_every_target_found(tmp_path):
-    """The demo with vehicle 2's simulator SIGKILLed 30 s into the search: its agent
-    reports the vehicle lost (heartbeat gone), the others stop counting it in the
-    partition after the peer timeout, take over its ground, and find every target."""
+    """Two vehicles, vehicle 2's simulator SIGKILLed 30 s into the search: its agent
+    reports the vehicle lost (heartbeat gone), vehicle 1 stops counting it in the
+    partition after the peer timeout, takes over its half, and finds every target."""
+    from test_run import two_vehicle_mission
+
+    two = two_vehicle_mission(tmp_path / "two.toml", "kill", budget_s=900.0)
+    mission = tmp_path / "kill.toml"  # 12 targets: a search that outlasts the kill
+    mission.write_text(two.read_text().replace("n_targets = 3", "n_targets = 12"))
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "run", str(ROOT / "missions" / "demo.toml"), "--sim",
+        [sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim",
          "--speedup", str(SPEEDUP), "--out", str(out)], stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, env=child_env(), cwd=ROOT)
     killed = False
@@ -64,14 +69,14 @@ def test_a_killed_vehicle_sim_is_noticed_its_region_absorbed_and_every_target_fo
     lost = runs[2]
     assert lost["phase"] == "lost" and "no heartbeat" in lost["error"]
     assert lost["lost"] is True and "lost" in (out / "report.md").read_text()
-    for vid in (1, 3):
-        assert runs[vid]["error"] is None and runs[vid]["landed_at_end"]
-        assert not runs[vid]["armed_at_end"] and runs[vid]["lost"] is False
+    v1 = runs[1]
+    assert v1["error"] is None and v1["landed_at_end"] and not v1["armed_at_end"]
+    assert v1["lost"] is False
     assert r["targets_found"] == r["targets_total"]
-    # the others took over vehicle 2's ground: they found targets after it was lost
+    # vehicle 1 took over vehicle 2's half (x > 20 m): it found targets there after
     t_lost = lost["search_end_t_s"]
-    late = [d for v in (1, 3) for d in runs[v]["detections"] if d["t_s"] > t_lost + 5.0]
-    assert any(40.0 <= d["x_m"] <= 80.0 for d in late), late  # in its band of the map
+    late = [d for d in v1["detections"] if d["t_s"] > t_lost + 5.0]
+    assert any(d["x_m"] > 20.0 for d in late), late
 
 
 def test_a_10_s_link_outage_is_survived_and_the_search_goes_on(tmp_path):
