@@ -51,13 +51,13 @@ def stream_stats(t: np.ndarray, hz: float) -> dict:
             "deficit_s": int((counts < hz - 1e-9).sum()), "seconds": len(counts)}
 
 
-def fly(mission: Path, speedup: float, out: Path) -> tuple[dict, float]:
+def fly(mission: Path, speedup: float, out: Path) -> dict:
     proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim",
                            "--speedup", str(speedup), "--out", str(out)], cwd=ROOT,
                           capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"gcs run failed ({proc.returncode}): {proc.stderr[-500:]}")
-    return json.loads((out / "report.json").read_text()), 0.0
+    return json.loads((out / "report.json").read_text())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, summary = [], []
     for k in [float(s) for s in args.speedups.split(",")]:
         with tempfile.TemporaryDirectory() as tmp:
-            r, _ = fly(args.mission, k, Path(tmp))
+            r = fly(args.mission, k, Path(tmp))
             t0 = r["run"]["search_start_tlog_s"]
             for v in r["vehicle_runs"]:
                 t = setpoint_times(Path(tmp) / f"vehicle{v['id']}.tlog")

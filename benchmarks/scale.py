@@ -35,11 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.full_stack import setpoint_times
+from benchmarks.full_stack import setpoint_times, stream_stats
 from benchmarks.machine import command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 TICKS = os.sysconf("SC_CLK_TCK")
+SETPOINT_HZ = 15.0  # the missions' default [run] setpoint_hz
 
 
 def mission_text(n: int, side_m: float, search_s: float, endpoint: str) -> str:
@@ -138,7 +139,7 @@ def run_fleet(n: int, search_s: float, side_m: float | None, tmp: Path,
     per_vehicle_cpu = {k: 0.0 for k in procs}
     for pid, c in cpu.items():
         per_vehicle_cpu[owner[pid]] += c
-    late, deficit, steps50, steps99, rss, tx, rx, ok = [], [], [], [], [], [], [], 0
+    late, gap_ms, steps50, steps99, rss, tx, rx, ok = [], [], [], [], [], [], [], 0
     for k, p in procs.items():
         out = tmp / f"out{k}"
         if p.returncode != 0 or not (out / "report.json").exists():
@@ -152,9 +153,9 @@ def run_fleet(n: int, search_s: float, side_m: float | None, tmp: Path,
         t_start = r["run"]["search_start_tlog_s"]
         t = t[(t >= t_start) & (t <= t_start + (v["search_end_t_s"] or 0.0))]
         if len(t) > 2:
-            d = np.diff(t)
-            late.append(float((d > 1.5 / 15.0).mean()))
-            deficit.append(float(d.max()))
+            stream = stream_stats(t, SETPOINT_HZ)
+            late.append(stream["late_share"])
+            gap_ms.append(stream["max_ms"])
         st = r["planner_step_ms"]
         steps50.append(st["p50"])
         steps99.append(st["p99"])
@@ -166,7 +167,7 @@ def run_fleet(n: int, search_s: float, side_m: float | None, tmp: Path,
     return {"n": n, "side_m": side, "ok": ok, "wall_s": wall,
             "late_mean": float(np.mean(late)) if late else float("nan"),
             "late_max": float(np.max(late)) if late else float("nan"),
-            "gap_max_ms": 1e3 * float(np.max(deficit)) if deficit else float("nan"),
+            "gap_max_ms": float(np.max(gap_ms)) if gap_ms else float("nan"),
             "cpu_pct": 100 * float(np.mean(list(per_vehicle_cpu.values()))) / wall,
             "step_p50": float(np.median(steps50)) if steps50 else float("nan"),
             "step_p99": float(np.median(steps99)) if steps99 else float("nan"),
@@ -203,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         "# Fleet scale on one machine (agents as processes)", "",
         header(cmd.strip()), "",
         f"Mission time at {args.speedup:g}x wall time. Search budget {args.search_s:g} s "
-        "per run, setpoints at 15 Hz; late = intervals "
+        f"per run, setpoints at {SETPOINT_HZ:g} Hz; late = intervals "
         "over 1.5 periods during the search (goal: under 1%); CPU = agent + vehicle-sim "
         "per vehicle, % of one core over the run; Zenoh = payload kB/s per vehicle "
         "(published / received); step = planner ms (median over vehicles of p50 / p99); "

@@ -6,16 +6,15 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import socket
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from benchmarks.full_stack import setpoint_times
 from gcs.mission import load_mission, load_mission_scene
 from gcs.sim import fleet_for, simulate
 
@@ -32,24 +31,12 @@ def child_env() -> dict[str, str]:
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
 
 
-@contextlib.contextmanager
-def zenoh_router(mission_name: str) -> Iterator[str]:
+def zenoh_router(mission_name: str) -> contextlib.AbstractContextManager[str]:
     """A router-mode Zenoh session on a free loopback port, standing in for zenohd;
-    yields its endpoint and closes it afterwards."""
-    import zenoh
+    yields its endpoint and closes it afterwards (the benchmarks' own)."""
+    from benchmarks.scale import router
 
-    from gcs.peers.zenoh_bus import ZenohBusConfig, zenoh_config
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
-    router = zenoh.open(zenoh_config(ZenohBusConfig(
-        vehicle_id=0, mission=mission_name, mode="router", listen=(endpoint,))))
-    try:
-        yield endpoint
-    finally:
-        router.close()
+    return router(mission_name)
 
 
 def client_tables(endpoint: str) -> str:
@@ -132,14 +119,6 @@ def test_demo_finds_every_target_and_every_vehicle_lands_disarmed(demo):
     for name in ("report.md", "map.png", "detections.geojson", "paths.geojson"):
         assert (out / name).stat().st_size > 0
     assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def setpoint_times(tlog: Path) -> np.ndarray:
-    m = mavutil.mavlink_connection(str(tlog))
-    t = []
-    while m.recv_match(type="SET_POSITION_TARGET_LOCAL_NED") is not None:
-        t.append(m.timestamp)
-    return np.array(t)
 
 
 def test_tlogs_show_setpoints_at_10_hz_or_more_in_every_second_of_the_search(demo):
