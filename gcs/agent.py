@@ -245,12 +245,7 @@ class Agent:
         regained = asyncio.ensure_future(link.wait_for(
             "heartbeat after the outage", lambda s: s.heartbeat_t_s != last,
             self.cfg.link_regain_s))
-        aborted = asyncio.ensure_future(abort.wait())
-        try:
-            await asyncio.wait({regained, aborted}, return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            aborted.cancel()
-            regained.cancel()
+        await _first(regained, abort.wait())
         return regained.done() and not regained.cancelled() and regained.exception() is None
 
     async def _reenter(self) -> asyncio.Task:
