@@ -40,6 +40,7 @@ from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
 from gcs.safety import Checked, CorrectionLog, SafetyEnvelope, Setpoint, predict
 from gcs.searcher import PeerState, Searcher
+from gcs.track import Track
 
 log = logging.getLogger("gcs.agent")
 TargetKey = Callable[[CameraDetection, tuple[float, float, float]], int]
@@ -98,7 +99,8 @@ class AgentRecord:
     phase: str = "connecting"
     error: str | None = None
     end_reason: str | None = None
-    samples: list[tuple[float, float, float]] = field(default_factory=list)
+    #: (t_s, x_m, y_m) on every telemetry update (gcs.track: 24 bytes a sample)
+    samples: Track = field(default_factory=Track)
     detections: list[OwnDetection] = field(default_factory=list)
     team_found: set[int] = field(default_factory=set)
     #: targets peers found, heard over the bus: key -> (t_s, vehicle) of the first report
@@ -107,7 +109,8 @@ class AgentRecord:
     idle_since_s: float | None = None
     path_m: float = 0.0
     plan_modes: dict[str, int] = field(default_factory=dict)
-    wgs84_path: list[tuple[float, float, float]] = field(default_factory=list)
+    #: (lat_deg, lon_deg, alt_amsl_m) every fifth sample
+    wgs84_path: Track = field(default_factory=Track)
     #: setpoints the safety envelope corrected or refused, per kind (gcs.safety.KINDS)
     safety: dict[str, int] = field(default_factory=dict)
     #: peers' coverage summaries merged into the belief (gcs.peers.crdt)
@@ -475,7 +478,8 @@ class Agent:
             self.searcher.observe(p)
         rec = self.record
         if rec.samples:
-            rec.path_m += float(np.hypot(p[0] - rec.samples[-1][1], p[1] - rec.samples[-1][2]))
+            _, x0, y0 = rec.samples[-1]
+            rec.path_m += float(np.hypot(p[0] - x0, p[1] - y0))
         rec.samples.append((t, float(p[0]), float(p[1])))
         if s.lat_deg is not None and len(rec.samples) % 5 == 1:
             rec.wgs84_path.append((s.lat_deg, s.lon_deg, s.alt_amsl_m))

@@ -29,6 +29,7 @@ from typing import Any
 
 from gcs.journal import JOURNAL_NAME, JournalError, JournalRead, decode_array, read_journal
 from gcs.mission import Mission, Scene, load_mission, load_mission_scene
+from gcs.track import Track
 
 
 class ResumeError(JournalError):
@@ -138,8 +139,8 @@ def restore_agent(agent, link, plan: ResumePlan) -> None:
         if by is not None and int(by) not in ours and t_s is not None:
             rec.peer_found.setdefault(int(key), (float(t_s), int(by)))
     states = plan.states.get(vid, [])
-    rec.samples = [tuple(float(x) for x in s) for st in states for s in st["samples"]]
-    rec.wgs84_path = [tuple(float(x) for x in w) for st in states for w in st["wgs84"]]
+    rec.samples = Track(s for st in states for s in st["samples"])
+    rec.wgs84_path = Track(w for st in states for w in st["wgs84"])
     rec.path_m = float(states[-1]["path_m"]) if states else 0.0
     agent.resuming = True
 

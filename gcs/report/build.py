@@ -46,8 +46,7 @@ def _end_time(agents, found: FoundTargets, n_targets: int, budget: float) -> flo
 
 def link_stats(agent, link, conn) -> dict:
     rec, st, cmd = agent.record, link.stats, link.commands
-    search = [s[0] for s in rec.samples]
-    duration = (search[-1] - search[0]) if len(search) > 1 else 0.0
+    duration = (rec.samples[-1][0] - rec.samples[0][0]) if len(rec.samples) > 1 else 0.0
     return {
         "rx_messages": st.rx_messages, "tx_messages": st.tx_messages,
         "setpoints_sent": st.setpoints_sent,
