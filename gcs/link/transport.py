@@ -56,61 +56,95 @@ def parse_udp(text: str) -> UdpSpec | None:
     return UdpSpec(mode=mode, host=host, port=port)
 
 
-class UdpTransport(asyncio.DatagramProtocol):
+class UdpTransport:
+    """A non-blocking UDP socket read straight from the event loop's selector.
+
+    asyncio's datagram transport reads one datagram per readiness event, so a loop
+    iteration that takes longer than a vehicle's datagram interval falls behind: at
+    speed-up 20 a vehicle sends ~800 datagrams a wall second, the ground's iterations
+    took over 1.25 ms, and telemetry queued up in the kernel by as much as 5 s of mission
+    time, enough to look like a lost link. Here every readiness event drains up to
+    ``MAX_READS`` datagrams. Sends go straight to the socket; one the kernel cannot take
+    (a full send buffer) is dropped and counted in ``errors``, as UDP would lose it.
+    """
+
     datagrams = True
+    MAX_READS = 256
 
     def __init__(self, spec: UdpSpec, receive: Receive) -> None:
         self.spec = spec
         self._receive = receive
         self.peers: OrderedDict[Addr, None] = OrderedDict()
-        self.transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
         self.errors = 0
 
     async def open(self) -> UdpTransport:
         loop = asyncio.get_running_loop()
-        addr = (self.spec.host, self.spec.port)
-        if self.spec.mode == "udpin":
-            await loop.create_datagram_endpoint(lambda: self, local_addr=addr)
-        else:
-            await loop.create_datagram_endpoint(lambda: self, remote_addr=addr)
-        sock = self.transport.get_extra_info("socket") if self.transport else None
-        if sock is not None:
+        infos = await loop.getaddrinfo(self.spec.host, self.spec.port, type=socket.SOCK_DGRAM)
+        infos.sort(key=lambda i: i[0] != socket.AF_INET)  # 127.0.0.1 before ::1
+        family, kind, proto, _, addr = infos[0]
+        sock = socket.socket(family, kind, proto)
+        try:
+            sock.setblocking(False)
             with contextlib.suppress(OSError):
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+            if self.spec.mode == "udpin":
+                sock.bind(addr)
+            else:
+                sock.connect(addr)
+        except OSError:
+            sock.close()
+            raise
+        self._sock, self._loop = sock, loop
+        loop.add_reader(sock.fileno(), self._readable)
         return self
 
     @property
     def bound(self) -> Addr:
-        assert self.transport is not None
-        host, port = self.transport.get_extra_info("sockname")[:2]
+        assert self._sock is not None
+        host, port = self._sock.getsockname()[:2]
         return host, port
 
-    def connection_made(self, transport) -> None:  # asyncio callback
-        self.transport = transport
-
-    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable and the like
-        self.errors += 1
-
-    def datagram_received(self, data: bytes, addr: Addr) -> None:  # asyncio callback
-        if self.spec.mode == "udpin":
-            self.peers[addr] = None
-            self.peers.move_to_end(addr)
-            while len(self.peers) > MAX_PEERS:
-                self.peers.popitem(last=False)
-        self._receive(data)
+    def _readable(self) -> None:
+        sock = self._sock
+        for _ in range(self.MAX_READS):
+            if sock is None or sock is not self._sock:  # closed by a receiver
+                return
+            try:
+                data, addr = sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # ICMP port unreachable from an earlier send, and the like
+                self.errors += 1
+                continue
+            if self.spec.mode == "udpin":
+                self.peers[addr] = None
+                self.peers.move_to_end(addr)
+                while len(self.peers) > MAX_PEERS:
+                    self.peers.popitem(last=False)
+            self._receive(data)
 
     def send(self, data: bytes) -> None:
-        if self.transport is None or self.transport.is_closing():
+        sock = self._sock
+        if sock is None:
             return
-        if self.spec.mode == "udpout":
-            self.transport.sendto(data)
-            return
-        for addr in self.peers:
-            self.transport.sendto(data, addr)
+        try:
+            if self.spec.mode == "udpout":
+                sock.send(data)
+                return
+            for addr in self.peers:
+                sock.sendto(data, addr)
+        except OSError:  # a full buffer (BlockingIOError), port unreachable, ...
+            self.errors += 1
 
     def close(self) -> None:
-        if self.transport is not None:
-            self.transport.close()
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            if self._loop is not None and not self._loop.is_closed():
+                with contextlib.suppress(Exception):
+                    self._loop.remove_reader(sock.fileno())
+            sock.close()
 
 
 class PymavlinkTransport:
