@@ -128,6 +128,25 @@ def test_a_polygon_too_narrow_for_its_margin_is_refused_and_either_winding_works
     assert cw.allows((5.0, 20.0)) and not cw.allows((20.0, 20.0))
 
 
+
+@pytest.mark.parametrize("poly, margin", [(U, 1.0), (U, 0.0), (list(reversed(U)), 2.5),
+                                          ([(0, 0), (40, 0), (40, 30), (0, 30)], 1.0)])
+def test_one_point_checks_in_python_floats_agree_with_the_vectorised_test(poly, margin):
+    """Every setpoint takes the one-point path; it must answer as the array path does,
+    on random points and on points placed on and next to the margin."""
+    fence = Fence.polygon(poly, margin)
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-5.0, 45.0, (3000, 2))
+    edge_pts = [np.array(a) + t * (np.array(b) - np.array(a)) + off
+                for a, b in zip(poly, poly[1:] + poly[:1], strict=True)
+                for t in (0.0, 0.3, 1.0) for off in ((0, 0), (margin, 0), (0, -margin),
+                                                      (margin + 1e-7, margin - 1e-7))]
+    pts = np.vstack([pts, edge_pts])
+    assert fence._edges
+    one = np.array([fence.allows(p) for p in pts])
+    np.testing.assert_array_equal(one, fence._allowed(pts))
+    assert 0 < one.sum() < len(one)
+
 # ----- non-finite setpoints --------------------------------------------------------------
 @pytest.mark.parametrize("field", ["p", "v", "a"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

@@ -12,6 +12,7 @@ corner or the local (so the global) minimum of the distance along one piece.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -19,6 +20,8 @@ import numpy as np
 
 #: a point this close to the margin counts as inside (floating-point noise is no breach)
 TOL_M = 1e-6
+#: polygons up to this many edges check one point in plain Python floats
+SCALAR_MAX_EDGES = 64
 
 
 class PolygonError(ValueError):
@@ -98,6 +101,9 @@ class Fence:
     _normal_in: np.ndarray = field(repr=False)
     _reflex: np.ndarray = field(repr=False)
     _corners: np.ndarray = field(repr=False)
+    #: the edges as Python floats (ax, ay, abx, aby, ab2, bx, by), for one-point checks:
+    #: every setpoint is checked, and numpy's per-call cost on 2-vectors was ~20x this
+    _edges: tuple = field(repr=False, default=())
 
     @classmethod
     def polygon(cls, vertices: Sequence[Sequence[float]], margin_m: float) -> Fence:
@@ -118,6 +124,11 @@ class Fence:
             raise PolygonError(f"expected a polygon with room {margin_m:g} m inside its "
                                "edges (the fence margin), but it is too narrow")
         object.__setattr__(fence, "_corners", corners)
+        if len(v) <= SCALAR_MAX_EDGES:
+            object.__setattr__(fence, "_edges", tuple(
+                (float(p[0]), float(p[1]), float(d[0]), float(d[1]), float(d2),
+                 float(p[0] + d[0]), float(p[1] + d[1])) for p, d, d2 in zip(a, ab, ab2,
+                                                                              strict=True)))
         return fence
 
     @classmethod
@@ -147,6 +158,17 @@ class Fence:
             x_at = ax + (py - ay) * (bx - ax) / (by - ay)
         return np.sum(crosses & (px < x_at), axis=1) % 2 == 1
 
+    def _allowed_xy(self, px: float, py: float) -> bool:
+        """:meth:`_allowed` for one point, in Python floats (same formulas, same order)."""
+        dmin, inside = math.inf, False
+        for ax, ay, abx, aby, ab2, bx, by in self._edges:
+            t = min(max(((px - ax) * abx + (py - ay) * aby) / ab2, 0.0), 1.0)
+            d = math.hypot(px - (ax + t * abx), py - (ay + t * aby))
+            dmin = min(dmin, d)
+            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+                inside = not inside
+        return dmin >= self.margin_m - TOL_M and (inside or dmin <= TOL_M)
+
     def _allowed(self, x: np.ndarray) -> np.ndarray:
         _, d = self._nearest_on_edges(x)
         dmin = d.min(axis=1)
@@ -165,13 +187,16 @@ class Fence:
 
     def allows(self, p_xy_m: np.ndarray) -> bool:
         """Is the point inside the polygon and at least the margin from its edges?"""
-        return bool(self._allowed(np.asarray(p_xy_m, dtype=np.float64).reshape(1, 2))[0])
+        x = np.asarray(p_xy_m, dtype=np.float64).reshape(2)
+        if self._edges:
+            return self._allowed_xy(float(x[0]), float(x[1]))
+        return bool(self._allowed(x[None, :])[0])
 
     def project(self, p_xy_m: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         """The nearest allowed point, and the outward normals of the limits it touches
         (empty when the point was already allowed: it is then returned unchanged)."""
         x = np.asarray(p_xy_m, dtype=np.float64).reshape(2)
-        if self._allowed(x[None, :])[0]:
+        if self.allows(x):
             return x, []
         cand = [self._corners]
         m = self.margin_m
