@@ -90,11 +90,14 @@ def _parser() -> argparse.ArgumentParser:
                         "and --speedup come from the journal)")
     r.set_defaults(func=cmd_run)
     g = sub.add_parser("agent", help="fly one vehicle of a mission (no peers)")
-    g.add_argument("--mission", type=Path, required=True, help="mission file (TOML)")
-    g.add_argument("--vehicle", type=int, required=True, help="the vehicle's id")
+    g.add_argument("--mission", type=Path, help="mission file (TOML)")
+    g.add_argument("--vehicle", type=int, help="the vehicle's id")
     g.add_argument("--sim", action="store_true", help="start a vehicle-sim for it")
-    g.add_argument("--speedup", type=float, default=1.0, help="with --sim: speedup")
+    g.add_argument("--speedup", type=float, default=None, help="with --sim: speedup")
     g.add_argument("--out", type=Path, help="report folder (default out/<mission>-<id>)")
+    g.add_argument("--resume", type=Path, metavar="DIR",
+                   help="restart a killed agent from DIR/journal.jsonl (no --mission or "
+                        "--vehicle: the journal names them)")
     g.set_defaults(func=cmd_agent)
     m = sub.add_parser("monitor", help="follow a running mission over Zenoh (listen only)")
     m.add_argument("mission", type=Path, help="mission file (TOML)")

@@ -58,6 +58,15 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def agent_command(args: argparse.Namespace) -> int:
+    if args.resume is not None:
+        for flag, value in (("--mission", args.mission), ("--vehicle", args.vehicle)):
+            if value is not None:
+                raise RunUsageError(f"--resume: takes no {flag} (the journal names it), got "
+                                    f"{value}")
+        return resume_command(args)
+    if args.mission is None or args.vehicle is None:
+        missing = "--mission" if args.mission is None else "--vehicle"
+        raise RunUsageError(f"{missing}: required (or --resume DIR)")
     _check(args)
     mission = load_mission(args.mission)
     chosen = [v for v in mission.vehicles if v.id == args.vehicle]

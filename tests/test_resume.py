@@ -194,3 +194,67 @@ def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
     commands = [x["name"] for x in read_journal(out / "journal.jsonl").records
                 if x["kind"] == "command"]
     assert "MAV_CMD_COMPONENT_ARM_DISARM" in commands and "MAV_CMD_NAV_TAKEOFF" in commands
+
+
+def test_a_sigkilled_agent_is_resumed_and_rejoins_its_peer(tmp_path):
+    """The deployment topology: each vehicle its own ``gcs agent --sim`` process, Zenoh
+    clients of a router. Agent 1 is SIGKILLed mid-search; its vehicle holds, agent 2
+    flies on. ``gcs agent --resume`` takes vehicle 1 back from its journal with its
+    detections, rejoins the bus, and the two finish the mission together."""
+    from tests.test_run import client_tables, zenoh_router
+
+    with zenoh_router("agentresume") as endpoint:
+        mission = bigger_scene(two_vehicle_mission(tmp_path / "agents.toml", "agentresume",
+                                                   budget_s=1500.0,
+                                                   tables=client_tables(endpoint)))
+        outs = {vid: tmp_path / f"out{vid}" for vid in (1, 2)}
+        logs = {vid: (tmp_path / f"agent{vid}.log").open("w") for vid in (1, 2)}
+        procs = {vid: subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli", "agent", "--mission", str(mission), "--vehicle",
+             str(vid), "--sim", "--speedup", str(SPEEDUP), "--out", str(outs[vid])],
+            stdout=logs[vid], stderr=subprocess.STDOUT, env=child_env(), cwd=ROOT)
+            for vid in (1, 2)}
+        pids: dict[int, int] = {}
+        try:
+            wait_for_journal(outs[1] / "journal.jsonl", procs[1], timeout_s=240)
+            procs[1].send_signal(signal.SIGKILL)
+            procs[1].wait(timeout=10)
+            before = read_journal(outs[1] / "journal.jsonl").records
+            (start,) = [r for r in before if r["kind"] == "start"]
+            pids = {int(k): v for k, v in start["sim_pids"].items()}
+            assert list(pids) == [1] and sim_alive(pids[1], 1), "vehicle 1's sim flies on"
+            found_before = [(r["target"], r["t_s"]) for r in before
+                            if r["kind"] == "detection"]
+            assert found_before
+            resumed = subprocess.run(
+                [sys.executable, "-m", "gcs.cli", "agent", "--resume", str(outs[1])],
+                capture_output=True, text=True, timeout=400, env=child_env(), cwd=ROOT)
+            procs[2].wait(timeout=400)
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+            for f in logs.values():
+                f.close()
+            for vid, pid in pids.items():
+                if sim_alive(pid, vid):
+                    subprocess.run(["kill", "-9", str(pid)], check=False)
+    log = resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert resumed.returncode == 0, log
+    assert "Traceback" not in resumed.stderr
+    assert procs[2].returncode == 0, (tmp_path / "agent2.log").read_text()[-3000:]
+    r1 = json.loads((outs[1] / "report.json").read_text())
+    r2 = json.loads((outs[2] / "report.json").read_text())
+    (run1,), (run2,) = r1["vehicle_runs"], r2["vehicle_runs"]
+    for run in (run1, run2):
+        assert run["error"] is None and run["landed_at_end"] and not run["armed_at_end"], run
+    assert len(r1["run"]["resumed"]) == 1
+    own1 = {(d["target"], d["t_s"]) for d in run1["detections"]}
+    for key, t_s in found_before:  # journaled before the kill: kept, with their times
+        assert any(k == key and abs(t - t_s) < 1e-9 for k, t in own1), (key, own1)
+    # the team finds every target, each counted once, and the resumed agent heard its peer
+    assert r1["targets_found"] == r1["targets_total"] == 6, log
+    assert sorted(f["target"] for f in r1["found"]) == list(range(6))
+    assert run1["peer_bus"]["received"] > 0
+    own2 = {d["target"] for d in run2["detections"]}
+    assert {k for k, _ in own1} | own2 == set(range(6))

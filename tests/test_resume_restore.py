@@ -201,3 +201,33 @@ def test_resume_with_a_torn_tail_warns_then_finds_no_simulator_running(tmp_path,
 def test_resume_refuses_flags_that_disagree_with_the_journal(tmp_path, gcs, flags, fragment):
     start_only_journal(tmp_path)
     one_line_error(gcs("--resume", str(tmp_path), *flags), fragment)
+
+
+@pytest.mark.parametrize("flags, fragment", [
+    (["--mission", "missions/demo.toml"], "takes no --mission"),
+    (["--vehicle", "2"], "takes no --vehicle"),
+    (["--speedup", "5"], "runs at 10, got 5"),
+])
+def test_agent_resume_refuses_what_the_journal_names(tmp_path, capsys, monkeypatch, flags,
+                                                     fragment):
+    """``gcs agent --resume DIR`` resumes an agent's folder as ``gcs run --resume`` does."""
+    from gcs.cli import main
+
+    monkeypatch.chdir(ROOT)
+    start_only_journal(tmp_path)
+    code = main(["agent", "--resume", str(tmp_path), *flags])
+    out = capsys.readouterr()
+    one_line_error(subprocess.CompletedProcess([], code, out.out, out.err), fragment)
+
+
+@pytest.mark.parametrize("flags, fragment", [
+    (["--vehicle", "1"], "--mission: required (or --resume DIR)"),
+    (["--mission", "missions/demo.toml"], "--vehicle: required (or --resume DIR)"),
+])
+def test_agent_without_a_mission_or_vehicle_is_one_line(capsys, monkeypatch, flags, fragment):
+    from gcs.cli import main
+
+    monkeypatch.chdir(ROOT)
+    code = main(["agent", *flags])
+    out = capsys.readouterr()
+    one_line_error(subprocess.CompletedProcess([], code, out.out, out.err), fragment)
