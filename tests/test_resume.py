@@ -60,13 +60,6 @@ def wait_for_journal(path: Path, proc: subprocess.Popen, timeout_s: float) -> li
     raise AssertionError("no detection in the journal in time")
 
 
-def flown_over(samples: list, cleared: np.ndarray) -> float:
-    """The share of these path samples (t, x, y) over cells in ``cleared``."""
-    rows, cols = cleared.shape
-    over = [cleared[min(int(y), rows - 1), min(int(x), cols - 1)] for _, x, y in samples]
-    return float(np.mean(over))
-
-
 def test_a_sigkilled_ground_service_is_resumed_and_the_mission_completes(tmp_path):
     mission = bigger_scene(two_vehicle_mission(tmp_path / "resume.toml", "resume",
                                                budget_s=1500.0))
@@ -131,20 +124,11 @@ def test_a_sigkilled_ground_service_is_resumed_and_the_mission_completes(tmp_pat
         assert np.array_equal(decode_array(restored["vehicles"][vid]["values"]),
                               decode_array(last["vehicles"][vid]["values"]))
     assert {f[0] for f in restored["found"]} == {key for _, key, _ in found_before}
-    # and they do not search the ground cleared before the kill again: in the first 60 s
-    # of the resumed search only transits cross it. Measured when this test was written:
-    # 0.08-0.2 of the samples over it per 20 s window; with the snapshot ignored (belief
-    # back to the prior) 0.56-0.76, as the prior sends them straight back over its
-    # high-prior cells. After the safety envelope and the lost-peer timeout were merged,
-    # 0.44 over the whole 60 s (twice in a row): the margin to the ignored-snapshot case
-    # is thin now and must be measured again (the exact-restore checks above are the
-    # firm ones).
-    team = np.minimum.reduce([decode_array(v["values"]) for v in last["vehicles"].values()])
-    cleared = team == 0
-    samples = [s for x in after[k:] if x["kind"] == "state" for s in x["samples"]]
-    first = [s for s in samples if s[0] < samples[0][0] + 60.0]
-    share = flown_over(first, cleared)
-    assert cleared.mean() > 0.1 and share < 0.5, (share, cleared.mean())
+    # that a belief restored exactly keeps the search off the ground cleared before the
+    # kill is tested without processes, where it can be compared with the search that
+    # was not killed (tests/test_resume_restore.py): the share of the path over cleared
+    # ground measured here swung 0.23-0.5 between runs (transits count), too noisy to
+    # tell a restored belief from an ignored one.
 
 
 def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):

@@ -231,3 +231,75 @@ def test_agent_without_a_mission_or_vehicle_is_one_line(capsys, monkeypatch, fla
     code = main(["agent", *flags])
     out = capsys.readouterr()
     one_line_error(subprocess.CompletedProcess([], code, out.out, out.err), fragment)
+
+
+# ----- a restored belief keeps the search off ground cleared before the kill ------------
+def _fly(searcher, p, v, t0: float, t1: float, dt: float = 0.2) -> tuple:
+    """Perfect tracking of the searcher's setpoints from (p, v) over [t0, t1)."""
+    from gcs.planner.base import VehicleState
+
+    path, t = [], t0
+    while t < t1:
+        if searcher.due(t):
+            searcher.replan(t, VehicleState(id=searcher.vehicle_id, t_s=t, p_xy_m=p,
+                                            v_xy_mps=v, a_xy_mps2=np.zeros(2)))
+        pp, vv, _ = searcher.setpoint(t)
+        p, v = np.array(pp[:2], dtype=float), np.array(vv[:2], dtype=float)
+        searcher.observe(p)
+        path.append(p)
+        t += dt
+    return p, v, path
+
+
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_path, seed):
+    """What "not searched again" costs is search time: a resumed agent that flew back
+    over cleared ground would clear less of the belief left at the kill. One vehicle
+    flies 200 s; its belief goes through the journal's encoding and Belief.restore (the
+    resume's path); then 60 s are flown three ways from the same point: restored,
+    unkilled (the same searcher flying on), and with the snapshot ignored (the prior).
+    The share of the kill-time belief each clears: the restored search within 10% of the
+    unkilled one, and the ignored one clearly less (measured when written, restored /
+    unkilled / ignored: 0.225/0.194/0.188, 0.294/0.278/0.217, 0.223/0.236/0.011)."""
+    from dataclasses import replace
+
+    from gcs.journal import decode_array, encode_array
+    from gcs.mission import load_mission, load_mission_scene
+    from gcs.planner.belief import Belief
+    from gcs.run import make_searcher
+    from tests.test_resume import bigger_scene
+    from tests.test_run import two_vehicle_mission
+
+    m = load_mission(bigger_scene(two_vehicle_mission(tmp_path / "m.toml", "restore",
+                                                      budget_s=1500.0)))
+    m = replace(m, scene=replace(m.scene, seed=seed))
+    scene = load_mission_scene(m)
+    one = replace(m, vehicles=m.vehicles[:1])
+
+    def searcher():
+        s = make_searcher(one, scene, 1)
+        s._timer = None
+        return s
+
+    unkilled = searcher()
+    p, v, _ = _fly(unkilled, np.asarray(one.vehicles[0].start_xy_m, float), np.zeros(2),
+                   0.0, 200.0)
+    values = decode_array(encode_array(unkilled.belief.values))
+    observed = decode_array(encode_array(unkilled.belief.observed))
+    restored = searcher()
+    restored.belief.restore(values, observed)
+    assert np.array_equal(restored.belief.values, unkilled.belief.values)
+
+    def cleared(path) -> float:
+        b = Belief(scene.grid, np.ones(scene.grid.shape),
+                   detection_probability=one.search.detection_probability)
+        b.restore(values.copy(), observed.copy())
+        for x, y in path:
+            b.observe(float(x), float(y), one.search.sensor_side_m)
+        return float(values.sum() - b.values.sum()) / float(values.sum())
+
+    gains = {name: cleared(_fly(s, p, v, 200.0, 260.0)[2])
+             for name, s in (("restored", restored), ("unkilled", unkilled),
+                             ("ignored", searcher()))}
+    assert gains["restored"] >= 0.9 * gains["unkilled"], gains
+    assert gains["ignored"] < 0.95 * gains["restored"], gains
