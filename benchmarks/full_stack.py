@@ -60,11 +60,38 @@ def fly(mission: Path, speedup: float, out: Path) -> dict:
     return json.loads((out / "report.json").read_text())
 
 
+def plot(intervals: dict[float, np.ndarray], hz: float, path: Path) -> None:
+    """Setpoint intervals (simulated ms, all vehicles) per speed-up, with the late line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 3.8))
+    top = max(float(d.max()) for d in intervals.values()) * 1e3
+    bins = np.linspace(0.0, max(top, 3e3 / hz), 80)
+    for k, d in sorted(intervals.items()):
+        late = float((d > 1.5 / hz).mean())
+        ax.hist(d * 1e3, bins=bins, histtype="step", lw=1.6,
+                label=f"speed-up {k:g}: {100 * late:.2f}% late")
+    ax.axvline(1.5e3 / hz, color="crimson", lw=0.9, ls="--")
+    ax.text(1.5e3 / hz, 1.0, " late", color="crimson", fontsize=8, va="bottom")
+    ax.set_yscale("log")
+    ax.set_xlabel("interval between setpoints (ms of mission time)")
+    ax.set_ylabel("intervals")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mission", type=Path, default=ROOT / "missions" / "demo.toml")
     ap.add_argument("--speedups", default="10,20")
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--plot", type=Path, help="write the interval histograms here (PNG)")
     args = ap.parse_args(argv)
     m = load_mission(args.mission)
     scene = load_mission_scene(m)
@@ -72,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                      settings=m.search, vehicles=fleet_for(m, scene, None),
                      time_budget_s=m.time_budget_s, dt_s=m.sim.dt_s, seed=m.sim.seed).metrics
     hz = m.run.setpoint_hz
-    rows, summary = [], []
+    rows, summary, intervals = [], [], {}
     for k in [float(s) for s in args.speedups.split(",")]:
         with tempfile.TemporaryDirectory() as tmp:
             r = fly(args.mission, k, Path(tmp))
@@ -81,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
                 t = setpoint_times(Path(tmp) / f"vehicle{v['id']}.tlog")
                 t = t[(t >= t0) & (t <= t0 + v["search_end_t_s"])]
                 s = stream_stats(t, hz)
+                intervals[k] = np.concatenate([intervals.get(k, np.zeros(0)), np.diff(t)])
                 rows.append(f"| {k:g} | {v['id']} | {s['n']} | {s['rate_hz']:.2f} | "
                             f"{s['p50_ms']:.0f} | {s['p99_ms']:.0f} | {s['max_ms']:.0f} | "
                             f"{100 * s['late_share']:.2f}% | {s['deficit_s']}/{s['seconds']} |")
@@ -103,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
         "| speed-up | wall s | found | working time s | gcs simulate s | gap |",
         "|---|---|---|---|---|---|", *summary, ""])
     emit(text, args.out)
+    if args.plot is not None:
+        plot(intervals, hz, args.plot)
     return 0
 
 

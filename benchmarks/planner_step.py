@@ -1,7 +1,7 @@
 """Planner step latency and memory on 200x200, 1000x1000 and 3000x3000 cell maps.
 
 Run: ``.venv/bin/python -m benchmarks.planner_step [--steps N] [--sizes 200,1000,3000]
-[--planners lookahead,lookahead-paper] [--out F]``
+[--planners lookahead,lookahead-paper] [--out F.md] [--plot F.png]``
 
 Two planners: ``lookahead`` (the product: the paper's tree, then the endgame sweep
 once it pays more) and ``lookahead-paper`` (the tree at every step, as in the paper),
@@ -74,7 +74,8 @@ def run_size(cells: int, steps: int, seed: int = 1,
             belief.observe(p[0], p[1], settings.sensor_side_m)
     ms = np.asarray(times) * 1e3
     p50, p95, p99 = np.percentile(ms, [50, 95, 99])
-    return {"p50": p50, "p95": p95, "p99": p99, "max": ms.max(), "n": len(ms), "modes": modes}
+    return {"p50": p50, "p95": p95, "p99": p99, "max": ms.max(), "n": len(ms), "modes": modes,
+            "ms": ms.tolist()}
 
 
 def breakdown(cells: int, steps: int, planner: str = "lookahead") -> dict[str, float]:
@@ -132,12 +133,47 @@ def measure(cells: int, planner: str, steps: int) -> dict:
 GOALS_P99_MS = {200: 5.0, 1000: 30.0}
 
 
+def plot(results: list[tuple[int, str, dict]], path: Path) -> None:
+    """Each (map, planner)'s step latencies as a distribution (share of steps at or under
+    a latency, log scale), with the p99 goals marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    colours = {n: c for n, c in zip(sorted({n for n, _, _ in results}),
+                                    ("tab:blue", "tab:orange", "tab:green", "tab:red"),
+                                    strict=False)}
+    for n, planner, r in results:
+        ms = np.sort(np.asarray(r["ms"]))
+        share = np.arange(1, len(ms) + 1) / len(ms)
+        ax.step(ms, share, where="post", color=colours.get(n), lw=1.6,
+                ls="-" if planner == "lookahead" else "--", label=f"{n}x{n} {planner}")
+    for n, goal in GOALS_P99_MS.items():
+        if n in colours:
+            ax.axvline(goal, color=colours[n], lw=0.8, ls=":")
+            ax.text(goal, 0.02, f" p99 goal {n}x{n}", color=colours[n], fontsize=7,
+                    rotation=90, va="bottom")
+    ax.axhline(0.99, color="grey", lw=0.6, ls=":")
+    ax.set_xscale("log")
+    ax.set_xlabel("planner step (ms, one core)")
+    ax.set_ylabel("share of steps at or under")
+    ax.set_ylim(0, 1.01)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--sizes", default="200,1000,3000")
     ap.add_argument("--planners", default="lookahead,lookahead-paper")
     ap.add_argument("--out", type=Path, help="write the markdown results here")
+    ap.add_argument("--plot", type=Path, help="write the latency distributions here (PNG)")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
@@ -145,10 +181,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     sizes = [int(s) for s in args.sizes.split(",")]
     planners = args.planners.split(",")
-    rows, parts = [], []
+    rows, parts, results = [], [], []
     for n in sizes:
         for planner in planners:
             r = measure(n, planner, args.steps)
+            results.append((n, planner, r))
             goal = GOALS_P99_MS.get(n)
             verdict = "" if goal is None else (
                 f"{'met' if r['p99'] <= goal else 'missed'} (<= {goal:g})")
@@ -185,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )
     emit(text, args.out)
+    if args.plot is not None:
+        plot(results, args.plot)
     return 0
 
 

@@ -136,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Soak: a long gcs run --sim on lossy links", "", header(cmd.strip()), "",
         f"- {args.hours:g} h budget at speed-up {args.speedup:g}: {wall:.0f} s wall, search "
         f"{search_s:.0f} s of mission time, {report['targets_found']}/"
-        f"{report['targets_total']} targets; end: {ends}",
+        f"{report['targets_total']} targets, {report['total_path_length_m']:.0f} m flown by "
+        f"the three; end: {ends}",
         f"- {len(rows)} samples of the ground process (every {args.every_s:g} s wall)",
         f"- RSS slope over the second half of the search: {slope:+.1f} MB per mission hour "
         f"(RSS {second[0, 1]:.1f} -> {second[-1, 1]:.1f} MB)",

@@ -7,7 +7,10 @@ from benchmarks import planner_step
 
 def test_planner_step_benchmark_runs(tmp_path, capsys):
     out = tmp_path / "r.md"
-    assert planner_step.main(["--steps", "3", "--sizes", "60", "--out", str(out)]) == 0
+    png = tmp_path / "r.png"
+    assert planner_step.main(["--steps", "3", "--sizes", "60", "--out", str(out),
+                              "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = out.read_text()
     assert "| 60x60 | lookahead | 3 |" in text and "| 60x60 | lookahead-paper | 3 |" in text
     assert "machine:" in text and "command:" in text
@@ -82,8 +85,10 @@ def test_full_stack_benchmark_runs(tmp_path):
 
     (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
     out = tmp_path / "r.md"
+    png = tmp_path / "r.png"
     assert full_stack.main(["--mission", str(tmp_path / "tiny.toml"), "--speedups", "10",
-                            "--out", str(out)]) == 0
+                            "--out", str(out), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = out.read_text()
     assert text.count("| 10 | ") == 4  # three vehicles' streams and the run's summary
     assert "3/3" in text

@@ -36,6 +36,15 @@ class Segment:
     mass: float
 
 
+def lane_cells(grid: Grid, side_m: float) -> int:
+    """A lane's width in whole cells: as many as fit in the footprint (at least one).
+    The lane is flown along its middle, so every one of its cells is looked at. Lanes
+    wider than the footprint, or placed every S metres over rows of another width (a 5 m
+    sensor on 2 m cells: ``round`` gave 2-cell lanes of 4 m centred every 5 m), leave
+    cells that are never looked at: the lane stays active and is flown again and again."""
+    return max(1, int(np.floor(side_m / grid.cell_m + 1e-9)))
+
+
 def lane_segments(
     grid: Grid, field: np.ndarray, side_m: float, floor: float, *, along_x: bool | None = None
 ) -> list[Segment]:
@@ -47,17 +56,18 @@ def lane_segments(
     c = grid.cell_m
     length_m = grid.width_m if along_x else grid.height_m
     across_m = grid.height_m if along_x else grid.width_m
-    lane_cells = max(1, int(round(side_m / c)))
+    n = lane_cells(grid, side_m)
     active = f > floor
     out: list[Segment] = []
-    for k in range(int(np.ceil(f.shape[0] / lane_cells))):
-        rows = slice(k * lane_cells, (k + 1) * lane_cells)
+    for k in range(int(np.ceil(f.shape[0] / n))):
+        rows = slice(k * n, (k + 1) * n)
         cols = np.flatnonzero(active[rows].any(axis=0))
         if len(cols) == 0:
             continue
-        centre = min((k + 0.5) * side_m, across_m - 0.5 * min(side_m, across_m))
+        # the middle of the lane's rows (with 1 m cells and a 5 m sensor, (k + 0.5) S)
+        centre = min((k + 0.5) * n * c, across_m - 0.5 * min(side_m, across_m))
         mass_by_col = np.where(active[rows], f[rows], 0.0).sum(axis=0)
-        for j0, j1 in _runs(cols, gap=lane_cells):
+        for j0, j1 in _runs(cols, gap=n):
             u0, u1 = _sweep_span(j0, j1, c, side_m, length_m)
             mass = float(mass_by_col[j0 : j1 + 1].sum())
             a, b = (np.array([u0, centre]), np.array([u1, centre]))
@@ -132,19 +142,19 @@ def work_slab(
     axis = 0 if split_x else 1
     order = sorted(anchors_xy_m, key=lambda k: (float(anchors_xy_m[k][axis]), k))
     rank, n = order.index(own_id), len(order)
-    lane_cells = max(1, int(round(side_m / grid.cell_m)))
+    width = lane_cells(grid, side_m)
     if per_line is None:
         per_line = active.sum(axis=0 if split_x else 1)
     per_line = np.asarray(per_line).astype(np.float64)
-    n_units = int(np.ceil(per_line.size / lane_cells))
-    work = np.add.reduceat(per_line, np.arange(0, per_line.size, lane_cells))
+    n_units = int(np.ceil(per_line.size / width))
+    work = np.add.reduceat(per_line, np.arange(0, per_line.size, width))
     total = float(work.sum())
     if total <= 0.0:
         owner = np.minimum((np.arange(n_units) + 0.5) * n // n_units, n - 1)
     else:
         mid = np.cumsum(work) - 0.5 * work
         owner = np.minimum(np.floor(mid / total * n), n - 1).astype(int)
-    mine = np.repeat(owner == rank, lane_cells)[: per_line.size]
+    mine = np.repeat(owner == rank, width)[: per_line.size]
     band_m = mine.sum() * grid.cell_m
     other_m = grid.height_m if split_x else grid.width_m
     return Slab(lines=mine, split_x=split_x, along_x=(band_m >= other_m) == split_x,

@@ -15,9 +15,12 @@ def _sweep(belief: Belief, a, b, side):
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("shape", [(40, 60), (63, 41), (25, 25)])
-def test_sweeping_every_segment_clears_every_remnant(seed, shape):
+@pytest.mark.parametrize("cell_m", [1.0, 0.7, 1.5, 2.0, 2.5, 3.0, 6.0])
+def test_sweeping_every_segment_clears_every_remnant(seed, shape, cell_m):
+    """On any cell size: a 5 m sensor on 2 m cells once got 4 m lanes centred every 5 m,
+    whose cells were never all looked at, so the same lanes were flown for hours."""
     rng = np.random.default_rng(seed)
-    grid = Grid(*shape, 1.0)
+    grid = Grid(*shape, cell_m)
     field = np.where(rng.random(shape) < 0.08, rng.random(shape), 0.0)
     field[0, 0] = 1.0
     segs = lane_segments(grid, field, 5.0, floor=0.0)
@@ -107,3 +110,30 @@ def test_active_cells_follow_the_belief_exactly():
         assert np.array_equal(cells.active, active)
         assert np.array_equal(cells.per_col, active.sum(axis=0))
         assert np.array_equal(cells.per_row, active.sum(axis=1))
+
+
+@pytest.mark.parametrize("cell_m, lane_share", [(1.0, 1.0), (2.0, 0.8), (3.0, 0.6)])
+def test_a_search_on_coarse_cells_does_not_fly_the_same_ground_again(cell_m, lane_share):
+    """Ground looked at per metre flown, over a 900 s one-vehicle search: near what the
+    lane width allows (whole cells inside a 5 m sensor: 5, 2 and 1 cells of 1, 2 and 3 m,
+    so 100%, 80% and 60% of the footprint's width). With lanes misplaced on 2 m and 3 m
+    cells it was 15-22%, and 1-2 of 12 targets were found (measured when fixed: 99%,
+    84%, 66%)."""
+    from gcs.mission.generate import generate_scene
+    from gcs.planner.config import SearchSettings
+    from gcs.sim import SimVehicle, simulate
+
+    scene = generate_scene("blobs", 1, {"width_m": 120.0, "height_m": 120.0,
+                                        "cell_m": cell_m, "n_blobs": 4, "n_targets": 12})
+    settings = SearchSettings()
+    r = simulate(grid=scene.grid, prior=scene.prior, targets_xy_m=scene.targets_xy_m,
+                 settings=settings, vehicles=[SimVehicle(id=1, start_xy_m=(60.0, 2.5))],
+                 time_budget_s=900.0, seed=0, safety=None)
+    track = r.tracks[1]
+    looked = Belief(scene.grid, np.ones(scene.grid.shape))
+    for _, x, y in track:
+        looked.observe(x, y, settings.sensor_side_m)
+    path_m = float(np.hypot(*np.diff(track[:, 1:], axis=0).T).sum())
+    area_m2 = float(looked.observed.sum()) * cell_m**2
+    assert path_m > 1000.0
+    assert area_m2 / (path_m * settings.sensor_side_m) >= 0.9 * lane_share
