@@ -153,7 +153,7 @@ def plot(results: list[tuple[int, str, dict]], path: Path) -> None:
     for n, goal in GOALS_P99_MS.items():
         if n in colours:
             ax.axvline(goal, color=colours[n], lw=0.8, ls=":")
-            ax.text(goal, 0.02, f" p99 goal {n}x{n}", color=colours[n], fontsize=7,
+            ax.text(goal, 0.35, f" p99 goal {n}x{n}", color=colours[n], fontsize=7,
                     rotation=90, va="bottom")
     ax.axhline(0.99, color="grey", lw=0.6, ls=":")
     ax.set_xscale("log")
