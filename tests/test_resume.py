@@ -42,20 +42,25 @@ def bigger_scene(path: Path) -> Path:
     return path
 
 
+def journal_ready(path: Path) -> bool:
+    """Does the journal show a detection and KILL_AFTER_S of search?"""
+    if not path.exists():
+        return False
+    records = read_journal(path).records
+    search = [r for r in records if r["kind"] == "search"]
+    if not search:
+        return False
+    found = any(r["kind"] == "detection" for r in records)
+    return found and records[-1]["clock_s"] - search[0]["t0_clock_s"] >= KILL_AFTER_S
+
+
 def wait_for_journal(path: Path, proc: subprocess.Popen, timeout_s: float) -> list[dict]:
     """Poll the journal (bounded) until it shows a detection and KILL_AFTER_S of search."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         assert proc.poll() is None, "gcs run ended before it was killed"
-        if path.exists():
-            records = read_journal(path).records
-            search = [r for r in records if r["kind"] == "search"]
-            if not search:
-                time.sleep(0.2)
-                continue
-            found = any(r["kind"] == "detection" for r in records)
-            if found and records[-1]["clock_s"] - search[0]["t0_clock_s"] >= KILL_AFTER_S:
-                return records
+        if journal_ready(path):
+            return read_journal(path).records
         time.sleep(0.2)
     raise AssertionError("no detection in the journal in time")
 
@@ -182,8 +187,9 @@ def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
 
 def test_a_sigkilled_agent_is_resumed_and_rejoins_its_peer(tmp_path):
     """The deployment topology: each vehicle its own ``gcs agent --sim`` process, Zenoh
-    clients of a router. Agent 1 is SIGKILLed mid-search; its vehicle holds, agent 2
-    flies on. ``gcs agent --resume`` takes vehicle 1 back from its journal with its
+    clients of a router. The first agent to show a detection and 60 s of search is
+    SIGKILLed (which one depends on where the targets lie); its vehicle holds, the other
+    flies on. ``gcs agent --resume`` takes the vehicle back from its journal with its
     detections, rejoins the bus, and the two finish the mission together."""
     from tests.test_run import client_tables, zenoh_router
 
@@ -200,20 +206,30 @@ def test_a_sigkilled_agent_is_resumed_and_rejoins_its_peer(tmp_path):
             for vid in (1, 2)}
         pids: dict[int, int] = {}
         try:
-            wait_for_journal(outs[1] / "journal.jsonl", procs[1], timeout_s=240)
-            procs[1].send_signal(signal.SIGKILL)
-            procs[1].wait(timeout=10)
-            before = read_journal(outs[1] / "journal.jsonl").records
+            deadline, victim = time.monotonic() + 240, None
+            while victim is None:
+                assert time.monotonic() < deadline, "no detection in either journal in time"
+                for vid in (1, 2):
+                    assert procs[vid].poll() is None, f"agent {vid} ended before the kill"
+                    if journal_ready(outs[vid] / "journal.jsonl"):
+                        victim = vid
+                        break
+                time.sleep(0.2)
+            other = 3 - victim
+            procs[victim].send_signal(signal.SIGKILL)
+            procs[victim].wait(timeout=10)
+            before = read_journal(outs[victim] / "journal.jsonl").records
             (start,) = [r for r in before if r["kind"] == "start"]
             pids = {int(k): v for k, v in start["sim_pids"].items()}
-            assert list(pids) == [1] and sim_alive(pids[1], 1), "vehicle 1's sim flies on"
+            assert list(pids) == [victim] and sim_alive(pids[victim], victim), \
+                "the killed agent's vehicle-sim flies on"
             found_before = [(r["target"], r["t_s"]) for r in before
                             if r["kind"] == "detection"]
             assert found_before
             resumed = subprocess.run(
-                [sys.executable, "-m", "gcs.cli", "agent", "--resume", str(outs[1])],
+                [sys.executable, "-m", "gcs.cli", "agent", "--resume", str(outs[victim])],
                 capture_output=True, text=True, timeout=400, env=child_env(), cwd=ROOT)
-            procs[2].wait(timeout=400)
+            procs[other].wait(timeout=400)
         finally:
             for p in procs.values():
                 if p.poll() is None:
@@ -226,9 +242,9 @@ def test_a_sigkilled_agent_is_resumed_and_rejoins_its_peer(tmp_path):
     log = resumed.stdout[-3000:] + resumed.stderr[-3000:]
     assert resumed.returncode == 0, log
     assert "Traceback" not in resumed.stderr
-    assert procs[2].returncode == 0, (tmp_path / "agent2.log").read_text()[-3000:]
-    r1 = json.loads((outs[1] / "report.json").read_text())
-    r2 = json.loads((outs[2] / "report.json").read_text())
+    assert procs[other].returncode == 0, (tmp_path / f"agent{other}.log").read_text()[-3000:]
+    r1 = json.loads((outs[victim] / "report.json").read_text())
+    r2 = json.loads((outs[other] / "report.json").read_text())
     (run1,), (run2,) = r1["vehicle_runs"], r2["vehicle_runs"]
     for run in (run1, run2):
         assert run["error"] is None and run["landed_at_end"] and not run["armed_at_end"], run
