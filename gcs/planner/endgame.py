@@ -36,13 +36,23 @@ class Segment:
     mass: float
 
 
+#: how far the vehicle may stray from a lane's middle and still look at all its cells
+LANE_MARGIN_M = 0.5
+
+
 def lane_cells(grid: Grid, side_m: float) -> int:
-    """A lane's width in whole cells: as many as fit in the footprint (at least one).
-    The lane is flown along its middle, so every one of its cells is looked at. Lanes
-    wider than the footprint, or placed every S metres over rows of another width (a 5 m
-    sensor on 2 m cells: ``round`` gave 2-cell lanes of 4 m centred every 5 m), leave
-    cells that are never looked at: the lane stays active and is flown again and again."""
-    return max(1, int(np.floor(side_m / grid.cell_m + 1e-9)))
+    """A lane's width in whole cells, flown along its middle: the most cell rows whose
+    centres all lie in the footprint with ``LANE_MARGIN_M`` to spare (as on 1 m cells with
+    a 5 m sensor: 5 rows, the outer centres 0.5 m inside), and never fewer than fit in the
+    footprint whole (at least one). A 5 m sensor: 5 rows of 1 m, 3 of 2 m (6 m lanes:
+    the footprint covers every centre within 2.5 m of its own), 2 of 3 m or 4 m.
+
+    The lanes must be laid on these rows. Lanes placed every S metres over rows of
+    another width (``round(S / c)`` rows: 4 m of 2 m cells centred every 5 m) left cells
+    that were never looked at, so the lane stayed active and was flown again and again."""
+    c = grid.cell_m
+    spread = int(np.floor((side_m - 2.0 * LANE_MARGIN_M) / c + 1e-9)) + 1
+    return max(1, int(np.floor(side_m / c + 1e-9)), spread)
 
 
 def lane_segments(

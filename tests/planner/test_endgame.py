@@ -112,13 +112,13 @@ def test_active_cells_follow_the_belief_exactly():
         assert np.array_equal(cells.per_row, active.sum(axis=1))
 
 
-@pytest.mark.parametrize("cell_m, lane_share", [(1.0, 1.0), (2.0, 0.8), (3.0, 0.6)])
+@pytest.mark.parametrize("cell_m, lane_share", [(1.0, 1.0), (2.0, 1.2), (3.0, 1.2)])
 def test_a_search_on_coarse_cells_does_not_fly_the_same_ground_again(cell_m, lane_share):
-    """Ground looked at per metre flown, over a 900 s one-vehicle search: near what the
-    lane width allows (whole cells inside a 5 m sensor: 5, 2 and 1 cells of 1, 2 and 3 m,
-    so 100%, 80% and 60% of the footprint's width). With lanes misplaced on 2 m and 3 m
-    cells it was 15-22%, and 1-2 of 12 targets were found (measured when fixed: 99%,
-    84%, 66%)."""
+    """Cells looked at per metre flown, over a 900 s one-vehicle search: near what the
+    lane width allows. With a 5 m sensor, lanes are 5 rows of 1 m, 3 of 2 m or 2 of 3 m
+    (a footprint looks at every cell whose centre it covers), so 1.0, 1.2 and 1.2 times
+    the footprint's width. With lanes misplaced on 2 m and 3 m cells this was 0.15-0.22,
+    and 1-2 of 12 targets were found (measured when fixed: 0.99, 1.15, 1.15)."""
     from gcs.mission.generate import generate_scene
     from gcs.planner.config import SearchSettings
     from gcs.sim import SimVehicle, simulate
