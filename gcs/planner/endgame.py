@@ -4,14 +4,15 @@ The paper's tree is myopic by design (25 m of reach) and its global-maximum
 fallback jumps across the map; once the dense areas are cleared, the remnants
 are thin and scattered and the pair of them flies back and forth (the
 behaviour the paper criticises, and what a literal reading does on rough
-priors). Then a coverage pattern is better: this module lays lanes of width S
+priors). Then a coverage pattern is better: this module lays lanes about S wide
 over the cells of the vehicle's own Voronoi region that still hold belief,
 keeps only the lane segments that hold some, and visits them nearest first,
 each swept end to end, so that the rest is covered with little overlap and
 little transit.
 
-Lanes are global: lane k spans ``[k S, (k + 1) S)`` across the map's long
-axis for every vehicle, so neighbouring vehicles' lanes line up. A cell counts
+Lanes are global: lane k is cell rows ``[k n, (k + 1) n)`` across the map's
+long axis for every vehicle (n = :func:`lane_cells`; 5 rows of 1 m for a 5 m
+sensor), so neighbouring vehicles' lanes line up. A cell counts
 as still holding belief when its value is above ``floor`` times the prior's
 mean cell value (with pd = 1 searched cells are exactly 0; with pd < 1 the
 floor decides when a cell has been looked at enough).
