@@ -1,4 +1,5 @@
-"""Where and how a benchmark ran, for the header of its committed results."""
+"""Where and how a benchmark ran, for the header of its committed results; and the
+paper's search settings the generated benchmark missions fly."""
 
 from __future__ import annotations
 
@@ -10,6 +11,16 @@ from pathlib import Path
 
 import numpy as np
 import scipy
+
+#: the paper's settings (lookahead 5, Vmax 2 m/s, Amax 2 m/s^2, 5 m footprint) as the
+#: [search] table of a mission file, for the benchmarks that write their own missions
+PAPER_SEARCH_TABLE = """[search]
+planner = "lookahead"
+lookahead_steps = 5
+vmax_mps = 2.0
+amax_mps2 = 2.0
+sensor_side_m = 5.0
+"""
 
 
 def cpu_model() -> str:

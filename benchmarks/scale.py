@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.full_stack import setpoint_times, stream_stats
-from benchmarks.machine import command_line, emit, header
+from benchmarks.machine import PAPER_SEARCH_TABLE, command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 TICKS = os.sysconf("SC_CLK_TCK")
@@ -58,13 +58,7 @@ cell_m = 1.0
 n_blobs = {max(2, min(64, n))}
 n_targets = {max(10, 4 * n)}
 n_starts = {n}
-[search]
-planner = "lookahead"
-lookahead_steps = 5
-vmax_mps = 2.0
-amax_mps2 = 2.0
-sensor_side_m = 5.0
-[network]
+{PAPER_SEARCH_TABLE}[network]
 bus = "zenoh"
 [zenoh]
 mode = "client"

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.machine import command_line, emit, header
+from benchmarks.machine import PAPER_SEARCH_TABLE, command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,13 +47,7 @@ height_m = 600.0
 cell_m = 2.0
 n_blobs = 12
 n_targets = 400
-[search]
-planner = "lookahead"
-lookahead_steps = 5
-vmax_mps = 2.0
-amax_mps2 = 2.0
-sensor_side_m = 5.0
-[network]
+{PAPER_SEARCH_TABLE}[network]
 bus = "zenoh"
 drop_probability = 0.1
 [network.burst]
