@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.bench.expected import FirstLook, Stratum, expected_find_all
 from gcs.mission.network import NetworkSpec
 from gcs.mission.safety import SafetySpec
 from gcs.peers.crdt import CoverageSummary, CoverageSync
@@ -101,6 +102,7 @@ def simulate(
     progress: Progress | None = None,
     network: NetworkSpec | None = None,
     safety: SafetySpec | None = SafetySpec(),  # noqa: B008 - frozen, so a safe default
+    truth: Sequence[Stratum] | None = None,
 ) -> SimResult:
     """Fly one mission in simulated time and return its metrics (see gcs.metrics).
 
@@ -108,7 +110,17 @@ def simulate(
     as a CRDT) go through the seeded link emulator in simulated time; without it every
     state arrives on the next tick, exactly as before. ``safety`` (None: off) gives the
     envelope's settings; each vehicle's counts are in ``metrics["vehicles"][k]["safety"]``.
+
+    ``truth`` (how the targets were drawn; evaluation only, the planners never see it)
+    adds ``metrics["expected_find_all"]``, the find-all time and path expected over
+    every draw of the targets (gcs.bench.expected). The flight then goes on after the
+    real targets are all found, until the draws' targets are too; the metrics of the
+    real targets are those at the moment they were all found, as without it. It needs
+    detection rate 1 and no peer network, where the flight does not depend on the
+    targets (ValueError otherwise).
     """
+    if truth is not None and (network is not None or settings.detection_probability < 1.0):
+        raise ValueError("expected find-all needs detection rate 1 and no peer network")
     rng = np.random.default_rng(seed)
     fleet = tuple(sorted(v.id for v in vehicles))
     starts = {v.id: np.asarray(v.start_xy_m, dtype=np.float64) for v in vehicles}
@@ -127,7 +139,8 @@ def simulate(
     lossy = None if network is None else LossyBus(
         network.model, list(fleet), positions=lambda: {tr.id: tr.p for tr in tracks})
     n_targets = len(targets_xy_m)
-    t, tick, end_t = 0.0, 0, None
+    first = None if truth is None else FirstLook(grid, truth, settings.sensor_side_m)
+    t, tick, all_found_t = 0.0, 0, None
     while True:
         if lossy is None:
             bus.flip()
@@ -141,13 +154,17 @@ def simulate(
                     _receive(tr, msg, t)
         for tr in tracks:
             _look(tr, t, grid, targets_xy_m, settings, found, rng)
-        if n_targets and len(found) == n_targets:
-            end_t = t
+            if first is not None:
+                first.look(t, float(tr.p[0]), float(tr.p[1]))
+        if n_targets and len(found) == n_targets and all_found_t is None:
+            all_found_t = t
+            if safety is not None:  # as they stood when the real targets were all found
+                safety_counts = [dict(tr.envelope.counts) for tr in tracks]
+        if all_found_t is not None and (first is None or first.done()):
             break
         for tr in tracks:
             _maybe_replan(tr, t)
         if all(tr.idle_since_s is not None for tr in tracks) or t >= time_budget_s - 1e-9:
-            end_t = t
             break
         for tr in tracks:
             tr.seq += 1
@@ -166,6 +183,7 @@ def simulate(
             _advance(tr, t)
         if progress is not None and tick % 50 == 0:
             progress(t, time_budget_s, len(found), n_targets)
+    end_t = t if all_found_t is None else all_found_t
     if progress is not None:
         progress(end_t, time_budget_s, len(found), n_targets)
     from gcs.metrics import build_metrics, prior_rank_ideal
@@ -178,11 +196,16 @@ def simulate(
         ideal=prior_rank_ideal(grid, norm_prior, targets_xy_m, settings.sensor_side_m),
     )
     if safety is not None:
-        for row, tr in zip(metrics["vehicles"], tracks, strict=True):
-            row["safety"] = dict(tr.envelope.counts)
+        if all_found_t is None:
+            safety_counts = [dict(tr.envelope.counts) for tr in tracks]
+        for row, counts in zip(metrics["vehicles"], safety_counts, strict=True):
+            row["safety"] = counts
     if lossy is not None:
         metrics["network"] = _network_metrics(lossy, tracks, found)
-    return SimResult(metrics=metrics, tracks={tr.id: np.array(tr.samples) for tr in tracks})
+    flown = {tr.id: np.array(tr.samples) for tr in tracks}
+    if first is not None:
+        metrics["expected_find_all"] = expected_find_all(first, flown)
+    return SimResult(metrics=metrics, tracks=flown)
 
 
 def fleet_for(mission, scene, n: int | None) -> list[SimVehicle]:

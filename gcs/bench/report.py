@@ -146,6 +146,41 @@ def table_multi(plan: SuitePlan, runs: Sequence[dict], oracle: dict) -> list[str
     return lines
 
 
+def table_expected(plan: SuitePlan, runs: Sequence[dict]) -> list[str]:
+    """Find-all expected over the truth's target draws (gcs.bench.expected): one UAV's
+    path and the fleet's working time, mean ± std over the scene seeds, and relative to
+    zig-zag; — where a seed's flight left more than the residual probability unfound
+    (the number of such seeds in brackets)."""
+    lines = ["| table | method | " + " | ".join(
+        f"{_scene_label(s)} | / zig-zag" for s in plan.scenes) + " |",
+        "|---" * (2 * len(plan.scenes) + 2) + "|"]
+    for table, methods, key, label in (
+            ("single", plan.single, "path_m", "1 UAV, path m"),
+            ("multi", plan.multi, "time_s", f"{plan.multi_vehicles} UAVs, time s")):
+        g = _group(runs, table)
+
+        def values(s, p, g=g, key=key):
+            got = [m.get("expected_find_all") for m in g.get((s, p), [])]
+            return [e[key] for e in got if e and e[key] is not None], len(got)
+
+        for p in methods:
+            cells = []
+            for s in plan.scenes:
+                xs, n = values(s, p)
+                zz, nz = values(s, "zigzag")
+                if n == 0:
+                    cells.append("— | —")
+                    continue
+                if len(xs) < n:
+                    cells.append(f"— [{n - len(xs)}/{n} not all found] | —")
+                    continue
+                ratio = f"{np.mean(xs) / np.mean(zz):.2f}" if zz and len(zz) == nz else "—"
+                cells.append(f"{_mean_std(xs)} | {ratio}")
+            name = f"**{p}**" if p == "lookahead" else p
+            lines.append(f"| {label} | {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def table_scale(plan: SuitePlan, runs: Sequence[dict]) -> list[str]:
     rows = sorted((r["metrics"] for r in runs if r["case"]["table"] == "scale"),
                   key=lambda m: len(m["vehicles"]))

@@ -137,6 +137,19 @@ def _markdown(plan: SuitePlan, runs, oracle, *, command: str, elapsed_s: float, 
         "",
         *report.table_multi(plan, runs, oracle),
         "",
+        "## Expected find-all over the truth's target draws",
+        "",
+        "A run's find-all depends on where its few targets fell. With detection rate 1 "
+        "and no peer network the flight does not depend on the targets, so each run "
+        "flies on after its targets are found until every draw of targets from the "
+        "scene's truth density would be found (at most 0.1% probability left), and the "
+        "find-all expected over the draws is computed exactly from when each cell was "
+        "first looked at (`gcs.bench.expected`). Only the scene seeds vary: mean ± std "
+        "over them, and the ratio of means to zig-zag's. — [k/n]: k seeds left more "
+        "than 0.1% unfound (budget or a stalled method).",
+        "",
+        *report.table_expected(plan, runs),
+        "",
         "## Scalability: the paper's planner with more UAVs",
         "",
         f"Scene {Path(plan.scale_scene).stem}, seed 0.",

@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+from gcs.bench.expected import scene_strata
 from gcs.clock import perf_timer
 from gcs.mission import Mission, load_mission, load_mission_scene
 
@@ -107,11 +108,14 @@ def run_case(case: Case) -> dict:
     scene = load_mission_scene(mission)
     vehicles = fleet_for(mission, scene, case.vehicles)
     settings = replace(mission.search, planner=case.planner)
+    spec = mission.scene
+    truth = None if settings.detection_probability < 1.0 else scene_strata(
+        spec.generator, spec.seed, spec.params, len(scene.targets_xy_m))
     result = simulate(
         grid=scene.grid, prior=scene.prior, targets_xy_m=scene.targets_xy_m,
         settings=settings, vehicles=vehicles, time_budget_s=mission.time_budget_s,
         dt_s=mission.sim.dt_s, seed=mission.sim.seed, mission_name=mission.name,
-        timer=perf_timer,
+        timer=perf_timer, truth=truth,
     )
     return {"case": asdict(case), "scene_seed": mission.scene.seed, "metrics": result.metrics}
 

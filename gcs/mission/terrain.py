@@ -432,11 +432,14 @@ class IntertidalLayers:
 
     ``truth_density``: (H, W), sum 1, the density the targets were drawn from;
     ``low_prior``: (H, W) bool, the cells adversarial targets go to (None unless adversarial);
-    ``n_adversarial``: how many targets (the last ones) were drawn there.
+    ``n_adversarial``: how many targets (the last ones) were drawn there;
+    ``habitat_density``: (H, W), sum 1, the density the other targets were drawn from
+    (the truth itself unless adversarial).
     """
 
     scene: Scene
     truth_density: np.ndarray
+    habitat_density: np.ndarray
     low_prior: np.ndarray | None
     n_adversarial: int
 
@@ -508,7 +511,8 @@ def _layers(seed: int, p: Mapping[str, Any]) -> IntertidalLayers:
     scene = Scene(prior=prior, cell_m=c, targets_xy_m=targets, elevation_m=elev,
                   starts_xy_m=_starts(int(p["n_starts"]), w_m, h_m),
                   name=f"intertidal seed {seed} ({p['prior_mode']} prior)")
-    return IntertidalLayers(scene=scene, truth_density=truth, low_prior=low, n_adversarial=n_adv)
+    return IntertidalLayers(scene=scene, truth_density=truth, habitat_density=habitat,
+                            low_prior=low, n_adversarial=n_adv)
 
 
 def intertidal_layers(seed: int, **params: Any) -> IntertidalLayers:

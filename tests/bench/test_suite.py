@@ -50,7 +50,8 @@ def test_quick_suite_writes_tables_figures_and_runs(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     text = (out / "results.md").read_text()
-    for heading in ("Table I", "Table II", "Scalability", "oracle bound"):
+    for heading in ("Table I", "Table II", "Scalability", "oracle bound",
+                    "Expected find-all over the truth's target draws"):
         assert heading in text
     assert (out / "found_vs_path.png").stat().st_size > 1000
     assert (out / "scalability.png").stat().st_size > 1000
@@ -60,6 +61,13 @@ def test_quick_suite_writes_tables_figures_and_runs(tmp_path):
         m = run["metrics"]
         assert set(m) >= {"planner", "targets_found", "working_time_s", "total_path_length_m",
                           "path_at_found_share_m", "prior_rank_ideal", "planner_step_ms"}
+        if run["case"]["table"] != "scale":  # a generated scene: its truth is known
+            e = m["expected_find_all"]
+            assert 0.0 <= e["p_unfound"] <= 1.0
+            assert (e["time_s"] is None) == (e["p_unfound"] > 1e-3)
+    # lookahead covers the tiny map: its expectation is defined in both tables
+    row = next(s for s in text.splitlines() if s.startswith("| 1 UAV, path m | **lookahead**"))
+    assert "not all found" not in row
     # the oracle bound is below every method's find-all path on this scene
     lower = _oracle_lower(text)
     for run in runs:
