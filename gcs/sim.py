@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.bench.expected import FirstLook, Stratum, expected_find_all
+from gcs.bench.expected import FLY_ON_FACTOR, FirstLook, Stratum, expected_find_all
 from gcs.mission.network import NetworkSpec
 from gcs.mission.safety import SafetySpec
 from gcs.peers.crdt import CoverageSummary, CoverageSync
@@ -115,7 +115,8 @@ def simulate(
     adds ``metrics["expected_find_all"]``, the find-all time and path expected over
     every draw of the targets (gcs.bench.expected). The flight then goes on after the
     real targets are all found, until the draws' targets are too; the metrics of the
-    real targets are those at the moment they were all found, as without it. It needs
+    real targets are those at the moment they were all found, as without it (at most
+    ``FLY_ON_FACTOR`` times that long). It needs
     detection rate 1 and no peer network, where the flight does not depend on the
     targets (ValueError otherwise).
     """
@@ -160,7 +161,8 @@ def simulate(
             all_found_t = t
             if safety is not None:  # as they stood when the real targets were all found
                 safety_counts = [dict(tr.envelope.counts) for tr in tracks]
-        if all_found_t is not None and (first is None or first.done()):
+        if all_found_t is not None and (
+                first is None or first.done() or t >= FLY_ON_FACTOR * all_found_t):
             break
         for tr in tracks:
             _maybe_replan(tr, t)

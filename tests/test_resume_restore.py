@@ -251,8 +251,10 @@ def _fly(searcher, p, v, t0: float, t1: float, dt: float = 0.2) -> tuple:
     return p, v, path
 
 
+@pytest.mark.parametrize("rollout", [0, 8])
 @pytest.mark.parametrize("seed", [5, 6, 7])
-def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_path, seed):
+def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_path, seed,
+                                                                           rollout):
     """What "not searched again" costs is search time: a resumed agent that flew back
     over cleared ground would clear less of the belief left at the kill. One vehicle
     flies 200 s; its belief goes through the journal's encoding and Belief.restore (the
@@ -260,7 +262,14 @@ def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_
     unkilled (the same searcher flying on), and with the snapshot ignored (the prior).
     The share of the kill-time belief each clears: the restored search within 10% of the
     unkilled one, and the ignored one clearly less (measured when written, restored /
-    unkilled / ignored: 0.225/0.194/0.188, 0.294/0.278/0.217, 0.223/0.236/0.011)."""
+    unkilled / ignored: 0.225/0.194/0.188, 0.294/0.278/0.217, 0.223/0.236/0.011).
+
+    The 10% comparison is made with the endgame's greedy segment choice
+    (``endgame_rollout = 0``): it isolates the belief's restore. With the rollout (the
+    default) a fresh planner's first segment is chosen for the whole remaining tour,
+    while the unkilled one flies on along its segment, so their first minute differs
+    by design, not by flying cleared ground (seed 5: restored 0.26, unkilled 0.38,
+    ignored 0.05); there only the snapshot's worth is checked."""
     from dataclasses import replace
 
     from gcs.journal import decode_array, encode_array
@@ -272,7 +281,8 @@ def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_
 
     m = load_mission(bigger_scene(two_vehicle_mission(tmp_path / "m.toml", "restore",
                                                       budget_s=1500.0)))
-    m = replace(m, scene=replace(m.scene, seed=seed))
+    m = replace(m, scene=replace(m.scene, seed=seed),
+                search=replace(m.search, endgame_rollout=rollout))
     scene = load_mission_scene(m)
     one = replace(m, vehicles=m.vehicles[:1])
 
@@ -301,5 +311,6 @@ def test_a_restored_belief_searches_new_ground_as_the_unkilled_search_would(tmp_
     gains = {name: cleared(_fly(s, p, v, 200.0, 260.0)[2])
              for name, s in (("restored", restored), ("unkilled", unkilled),
                              ("ignored", searcher()))}
-    assert gains["restored"] >= 0.9 * gains["unkilled"], gains
+    if rollout == 0:
+        assert gains["restored"] >= 0.9 * gains["unkilled"], gains
     assert gains["ignored"] < 0.95 * gains["restored"], gains

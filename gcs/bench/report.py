@@ -149,8 +149,8 @@ def table_multi(plan: SuitePlan, runs: Sequence[dict], oracle: dict) -> list[str
 def table_expected(plan: SuitePlan, runs: Sequence[dict]) -> list[str]:
     """Find-all expected over the truth's target draws (gcs.bench.expected): one UAV's
     path and the fleet's working time, mean ± std over the scene seeds, and relative to
-    zig-zag; — where a seed's flight left more than the residual probability unfound
-    (the number of such seeds in brackets)."""
+    zig-zag; — where a seed's flight ended with more than the residual probability
+    unfound (the number of such seeds in brackets)."""
     lines = ["| table | method | " + " | ".join(
         f"{_scene_label(s)} | / zig-zag" for s in plan.scenes) + " |",
         "|---" * (2 * len(plan.scenes) + 2) + "|"]
@@ -172,7 +172,7 @@ def table_expected(plan: SuitePlan, runs: Sequence[dict]) -> list[str]:
                     cells.append("— | —")
                     continue
                 if len(xs) < n:
-                    cells.append(f"— [{n - len(xs)}/{n} not all found] | —")
+                    cells.append(f"— [{n - len(xs)}/{n}] | —")
                     continue
                 ratio = f"{np.mean(xs) / np.mean(zz):.2f}" if zz and len(zz) == nz else "—"
                 cells.append(f"{_mean_std(xs)} | {ratio}")

@@ -145,8 +145,10 @@ def _markdown(plan: SuitePlan, runs, oracle, *, command: str, elapsed_s: float, 
         "scene's truth density would be found (at most 0.1% probability left), and the "
         "find-all expected over the draws is computed exactly from when each cell was "
         "first looked at (`gcs.bench.expected`). Only the scene seeds vary: mean ± std "
-        "over them, and the ratio of means to zig-zag's. — [k/n]: k seeds left more "
-        "than 0.1% unfound (budget or a stalled method).",
+        "over them, and the ratio of means to zig-zag's. — [k/n]: in k seeds more than "
+        "0.1% of the draws were still unfound when the flight ended (the time budget, a "
+        "stalled method, or twice the time its real targets took, which bounds the "
+        "suite's cost).",
         "",
         *report.table_expected(plan, runs),
         "",

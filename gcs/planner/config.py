@@ -67,6 +67,9 @@ class SearchSettings:
     endgame_ratio: float = 1.0
     #: cells below this share of the prior's mean cell value count as searched
     endgame_floor: float = 0.05
+    #: the next lane segment is chosen by rollout over this many of the best first
+    #: moves, each completed greedily (gcs.planner.endgame.rollout_segment); 0: greedy
+    endgame_rollout: int = 8
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -129,6 +132,7 @@ _CHECKS: dict[str, tuple[Any, str]] = {
         lambda v: isinstance(v, int | float) and not isinstance(v, bool) and 0 < v < 1,
         "a number in (0, 1)",
     ),
+    "endgame_rollout": (_int_in(0, 64), "an integer from 0 to 64"),
     "min_gain_fraction": (
         lambda v: isinstance(v, int | float) and 0 <= v < 1,
         "a number in [0, 1)",

@@ -187,6 +187,52 @@ def best_segment(
     return ends[i, first], ends[i, 1 - first], float(rate.flat[k])
 
 
+def rollout_segment(
+    segments: list[Segment], p_xy_m: np.ndarray, side_m: float, candidates: int
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The segment to sweep next, like :func:`best_segment`, but chosen by rollout.
+
+    Each of the ``candidates`` best first moves by rate (a segment and the end to enter
+    it by) is followed by :func:`best_segment`'s greedy choice over the rest, to the
+    last segment, and the first move whose tour has the least belief-weighted
+    completion, the sum over segments of mass x metres flown until it is swept, wins.
+    That sum is the expected distance to detection under the belief, which the rate
+    (mass / metres) orders optimally when transits do not depend on the order (Smith's
+    rule); with transits that do, the greedy rule is myopic: it takes a dense segment
+    that leaves fragments to be fetched later from far away. The rollout's tour is
+    never worse than the greedy one on this cost (the greedy first move is a
+    candidate). Returns (entry, exit, rate of the chosen move); ``candidates`` < 2 is
+    the greedy choice."""
+    if candidates < 2 or len(segments) < 2:
+        return best_segment(segments, p_xy_m, side_m)
+    ends = np.array([[s.a_xy_m, s.b_xy_m] for s in segments])  # (n, 2, 2)
+    mass = np.array([s.mass for s in segments])
+    cost = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1) + side_m  # length + S
+    transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
+    rate = mass[:, None] / (transit + cost[:, None])
+    moves = np.argsort(-rate, axis=None, kind="stable")[:candidates].tolist()
+    best_move, best_total = moves[0], np.inf
+    for move in moves:
+        i, first = divmod(move, 2)
+        left = np.ones(len(segments), dtype=bool)
+        left[i] = False
+        at, flown = ends[i, 1 - first], transit[i, first] + cost[i]
+        total = mass[i] * flown
+        while total < best_total and left.any():
+            idx = np.flatnonzero(left)
+            c = np.linalg.norm(ends[idx] - at, axis=2) + cost[idx, None]  # (m, 2)
+            j = int(np.argmax(mass[idx, None] / c))
+            r, end = idx[j // 2], j % 2
+            flown += c.flat[j]
+            total += mass[r] * flown
+            at = ends[r, 1 - end]
+            left[r] = False
+        if total < best_total:  # partial sums only grow: a cut-off tour is not better
+            best_move, best_total = move, total
+    i, first = divmod(best_move, 2)
+    return ends[i, first], ends[i, 1 - first], float(rate.flat[best_move])
+
+
 def order_segments(
     segments: list[Segment], start_xy_m: np.ndarray, side_m: float = 0.0
 ) -> np.ndarray:

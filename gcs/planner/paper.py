@@ -34,7 +34,14 @@ from scipy.ndimage import maximum_filter, uniform_filter
 from gcs.planner.base import Plan, VehicleState, other_peers
 from gcs.planner.belief import Belief
 from gcs.planner.config import SearchSettings
-from gcs.planner.endgame import ActiveCells, Slab, best_segment, lane_segments, work_slab
+from gcs.planner.endgame import (
+    ActiveCells,
+    Slab,
+    best_segment,
+    lane_segments,
+    rollout_segment,
+    work_slab,
+)
 from gcs.planner.grid import Grid
 from gcs.planner.lookahead import TreeParams, TreeResult, expand_tree
 from gcs.planner.rays import HalfPlanes, RayCaster, RayPyramid
@@ -185,6 +192,9 @@ class LookaheadPlanner:
             if tree_rate >= self.settings.endgame_ratio * rate:
                 return None
             self._sweeping = True  # one way: mixing the two fragments the remnants
+        if self.settings.endgame_rollout > 1:
+            entry, exit_, _ = rollout_segment(segments, p, side,
+                                              self.settings.endgame_rollout)
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         return self._route.plan(now_s, state, mode="sweep")

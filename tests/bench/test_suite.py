@@ -67,7 +67,7 @@ def test_quick_suite_writes_tables_figures_and_runs(tmp_path):
             assert (e["time_s"] is None) == (e["p_unfound"] > 1e-3)
     # lookahead covers the tiny map: its expectation is defined in both tables
     row = next(s for s in text.splitlines() if s.startswith("| 1 UAV, path m | **lookahead**"))
-    assert "not all found" not in row
+    assert "—" not in row
     # the oracle bound is below every method's find-all path on this scene
     lower = _oracle_lower(text)
     for run in runs:

@@ -20,20 +20,24 @@ from gcs.sim import fleet_for, simulate
 DATA = Path(__file__).parent / "data"
 STORE = DATA / "plan_sequences.npz"
 MODES = ("lookahead", "fallback", "sweep", "hold")
-#: (mission file, planner, vehicles, simulated seconds)
+#: (mission file, planner, vehicles, simulated seconds, endgame_rollout). Rollout 0 is
+#: the endgame's greedy segment choice, as recorded at 1784bde; the cases with the
+#: default rollout (8) were added when it came (their plans differ from then on).
 CASES = [
-    (mission, planner, n, budget)
+    (mission, planner, n, budget, rollout)
     for mission, budget in (("thrash.toml", 250.0), ("coarse.toml", 180.0))
-    for planner in ("lookahead", "lookahead-paper")
+    for planner, rollout in (("lookahead", 0), ("lookahead-paper", 0), ("lookahead", 8))
     for n in (1, 3)
 ]
 
 
-def case_key(mission: str, planner: str, n: int) -> str:
-    return f"{mission.removesuffix('.toml')}_{planner}_{n}"
+def case_key(mission: str, planner: str, n: int, rollout: int = 0) -> str:
+    tail = f"_rollout{rollout}" if rollout else ""
+    return f"{mission.removesuffix('.toml')}_{planner}_{n}{tail}"
 
 
-def record(mission_file: str, planner: str, n: int, budget_s: float) -> dict[str, np.ndarray]:
+def record(mission_file: str, planner: str, n: int, budget_s: float,
+           rollout: int = 0) -> dict[str, np.ndarray]:
     """Fly the case in the fast-time simulator; every plan's (vehicle, t, goal, mode, gain)."""
     mission = load_mission(DATA / mission_file)
     scene = load_mission_scene(mission)
@@ -50,7 +54,7 @@ def record(mission_file: str, planner: str, n: int, budget_s: float) -> dict[str
     try:
         result = simulate(
             grid=scene.grid, prior=scene.prior, targets_xy_m=scene.targets_xy_m,
-            settings=replace(mission.search, planner=planner),
+            settings=replace(mission.search, planner=planner, endgame_rollout=rollout),
             vehicles=fleet_for(mission, scene, n), time_budget_s=budget_s,
             dt_s=mission.sim.dt_s, seed=mission.sim.seed, mission_name=mission.name,
             safety=None,  # the planner's own plans: the envelope's separation moves vehicles
@@ -68,11 +72,17 @@ def record(mission_file: str, planner: str, n: int, budget_s: float) -> dict[str
 
 
 def main() -> None:
+    with np.load(STORE) as z:
+        kept = {k: z[k] for k in z.files}
     out = {}
-    for mission, planner, n, budget in CASES:
-        rec = record(mission, planner, n, budget)
-        key = case_key(mission, planner, n)
+    for mission, planner, n, budget, rollout in CASES:
+        rec = record(mission, planner, n, budget, rollout)
+        key = case_key(mission, planner, n, rollout)
         for name, arr in rec.items():
+            old = kept.get(f"{key}/{name}")
+            if old is not None and not np.array_equal(old, arr):
+                raise SystemExit(f"{key}/{name} no longer matches its recording: a plan "
+                                 "change; delete the store only if it is intended")
             out[f"{key}/{name}"] = arr
         modes = {m: int((rec["mode"] == i).sum()) for i, m in enumerate(MODES)}
         print(key, len(rec["mode"]), "plans", modes, "found", len(rec["found"]))

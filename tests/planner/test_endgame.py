@@ -2,7 +2,14 @@ import numpy as np
 import pytest
 
 from gcs.planner.belief import Belief
-from gcs.planner.endgame import best_segment, lane_segments, order_segments, work_slab
+from gcs.planner.endgame import (
+    Segment,
+    best_segment,
+    lane_segments,
+    order_segments,
+    rollout_segment,
+    work_slab,
+)
 from gcs.planner.grid import Grid
 
 
@@ -137,3 +144,63 @@ def test_a_search_on_coarse_cells_does_not_fly_the_same_ground_again(cell_m, lan
     area_m2 = float(looked.observed.sum()) * cell_m**2
     assert path_m > 1000.0
     assert area_m2 / (path_m * settings.sensor_side_m) >= 0.9 * lane_share
+
+
+def _seg(a, b, mass):
+    return Segment(a_xy_m=np.array(a, float), b_xy_m=np.array(b, float), mass=float(mass))
+
+
+def _tour_cost(segments, p, side, entry, exit_):
+    """Belief-weighted completion (sum of mass x metres flown until swept) of the tour
+    that starts with the segment entered at ``entry`` and then goes greedily by rate;
+    written out plainly here, independent of the module."""
+    left = list(range(len(segments)))
+    first = next(i for i in left if {tuple(segments[i].a_xy_m), tuple(segments[i].b_xy_m)}
+                 == {tuple(entry), tuple(exit_)})
+    at, flown, total, nxt = np.asarray(p, float), 0.0, 0.0, (first, np.asarray(entry))
+    while True:
+        i, a = nxt
+        s = segments[i]
+        b = s.b_xy_m if np.array_equal(a, s.a_xy_m) else s.a_xy_m
+        flown += np.linalg.norm(a - at) + np.linalg.norm(b - a) + side
+        total += s.mass * flown
+        at = b
+        left.remove(i)
+        if not left:
+            return total
+        best = max(((s2.mass / (np.linalg.norm(e - at) + np.linalg.norm(s2.a_xy_m - s2.b_xy_m)
+                                + side), -k, -m, k, e)
+                    for k in left for m, e in enumerate((segments[k].a_xy_m,
+                                                         segments[k].b_xy_m))
+                    for s2 in (segments[k],)), key=lambda r: r[:3])
+        nxt = (best[3], best[4])
+
+
+def test_the_rollout_fetches_the_fragment_the_greedy_choice_would_leave_behind():
+    # a dense lane ahead and a short thin one beside the vehicle: the greedy rate takes
+    # the dense lane first and must then come back the whole way for the short one
+    segments = [_seg((10, 0), (110, 0), 30.0), _seg((0, 5), (8, 5), 3.0)]
+    p, side = np.array([0.0, 0.0]), 5.0
+    g_entry, g_exit, _ = best_segment(segments, p, side)
+    r_entry, r_exit, _ = rollout_segment(segments, p, side, 8)
+    assert np.array_equal(g_entry, [10, 0])  # greedy: the dense lane first
+    assert np.array_equal(r_entry, [0, 5])   # rollout: the short one on the way
+    assert _tour_cost(segments, p, side, r_entry, r_exit) < \
+        _tour_cost(segments, p, side, g_entry, g_exit)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_rollout_tour_is_never_worse_than_the_greedy_one(seed):
+    rng = np.random.default_rng(seed)
+    segments = []
+    for _ in range(int(rng.integers(2, 14))):
+        y = 5.0 * int(rng.integers(0, 20)) + 2.5
+        x0, x1 = np.sort(rng.uniform(0, 150, 2))
+        segments.append(_seg((x0, y), (x1, y), rng.gamma(1.0)))
+    p, side = rng.uniform(0, 100, 2), 5.0
+    g = best_segment(segments, p, side)
+    r = rollout_segment(segments, p, side, 8)
+    assert _tour_cost(segments, p, side, r[0], r[1]) <= \
+        _tour_cost(segments, p, side, g[0], g[1]) * (1 + 1e-12)
+    greedy = rollout_segment(segments, p, side, 0)  # no candidates: the greedy choice
+    assert np.array_equal(greedy[0], g[0]) and np.array_equal(greedy[1], g[1])

@@ -4,7 +4,9 @@ Each case flies a small seeded scene in the fast-time simulator (1 and 3 vehicle
 ``lookahead`` and ``lookahead-paper``, a rough and a coarse prior) and compares
 every plan's goal, mode and gain, and the mission's detections and path lengths,
 with the sequences recorded before the optimisations (tests/planner/plan_sequences.py,
-data in tests/planner/data/plan_sequences.npz).
+data in tests/planner/data/plan_sequences.npz). The endgame's rollout changed the plans on
+purpose: the recorded cases fly with ``endgame_rollout = 0`` (the greedy choice they were
+recorded with), and cases with the default rollout were recorded when it came.
 """
 
 import sys
@@ -23,11 +25,12 @@ def stored() -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
-@pytest.mark.parametrize(("mission", "planner", "n", "budget_s"), CASES,
-                         ids=[case_key(m, p, n) for m, p, n, _ in CASES])
-def test_plans_are_bit_identical_to_the_recorded_ones(stored, mission, planner, n, budget_s):
-    got = record(mission, planner, n, budget_s)
-    key = case_key(mission, planner, n)
+@pytest.mark.parametrize(("mission", "planner", "n", "budget_s", "rollout"), CASES,
+                         ids=[case_key(m, p, n, r) for m, p, n, _, r in CASES])
+def test_plans_are_bit_identical_to_the_recorded_ones(stored, mission, planner, n, budget_s,
+                                                      rollout):
+    got = record(mission, planner, n, budget_s, rollout)
+    key = case_key(mission, planner, n, rollout)
     for name, arr in got.items():
         want = stored[f"{key}/{name}"]
         assert arr.shape == want.shape, name
