@@ -115,10 +115,9 @@ def simulate(
     adds ``metrics["expected_find_all"]``, the find-all time and path expected over
     every draw of the targets (gcs.bench.expected). The flight then goes on after the
     real targets are all found, until the draws' targets are too; the metrics of the
-    real targets are those at the moment they were all found, as without it (at most
-    ``FLY_ON_FACTOR`` times that long). It needs
-    detection rate 1 and no peer network, where the flight does not depend on the
-    targets (ValueError otherwise).
+    real targets are those at the moment they were all found, as without it (it flies
+    on at most ``FLY_ON_FACTOR`` times that long). It needs detection rate 1 and no peer
+    network, where the flight does not depend on the targets (ValueError otherwise).
     """
     if truth is not None and (network is not None or settings.detection_probability < 1.0):
         raise ValueError("expected find-all needs detection rate 1 and no peer network")

@@ -114,3 +114,15 @@ def test_soak_benchmark_runs(tmp_path):
                       "--out", str(out)]) == 0
     text = out.read_text()
     assert "RSS slope" in text and "vehicle-sim processes alive after the run: 0" in text
+
+
+def test_endgame_choice_benchmark_runs(tmp_path):
+    from benchmarks import endgame_choice
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert endgame_choice.main(["--scenes", "tiny", "--missions-dir", str(tmp_path),
+                                "--seeds", "0:2", "--vehicles", "1", "--jobs", "1",
+                                "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "machine:" in text and "| tiny | 1 | path m |" in text and "shorter on" in text
