@@ -5,10 +5,11 @@ fallback jumps across the map; once the dense areas are cleared, the remnants
 are thin and scattered and the pair of them flies back and forth (the
 behaviour the paper criticises, and what a literal reading does on rough
 priors). Then a coverage pattern is better: this module lays lanes about S wide
-over the cells of the vehicle's own Voronoi region that still hold belief,
-keeps only the lane segments that hold some, and visits them nearest first,
-each swept end to end, so that the rest is covered with little overlap and
-little transit.
+over the cells of the vehicle's share of the map (its work band, see
+:func:`work_slab`) that still hold belief, keeps only the lane segments that hold
+some, and sweeps them one at a time end to end, the next chosen by belief per metre
+flown with a rollout over the whole remaining tour (:func:`rollout_segment`), so
+that the rest is covered with little overlap and little transit.
 
 Lanes are global: lane k is cell rows ``[k n, (k + 1) n)`` across the map's
 long axis for every vehicle (n = :func:`lane_cells`; 5 rows of 1 m for a 5 m
