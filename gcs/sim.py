@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.bench.expected import FLY_ON_FACTOR, FirstLook, Stratum, expected_find_all
+from gcs.bench.expected import FirstLook, Stratum, expected_find_all, fly_on_until_s
 from gcs.mission.network import NetworkSpec
 from gcs.mission.safety import SafetySpec
 from gcs.peers.crdt import CoverageSummary, CoverageSync
@@ -116,7 +116,7 @@ def simulate(
     every draw of the targets (gcs.bench.expected). The flight then goes on after the
     real targets are all found, until the draws' targets are too; the metrics of the
     real targets are those at the moment they were all found, as without it (it flies
-    on at most ``FLY_ON_FACTOR`` times that long). It needs detection rate 1 and no peer
+    on until ``fly_on_until_s`` at the latest). It needs detection rate 1 and no peer
     network, where the flight does not depend on the targets (ValueError otherwise).
     """
     if truth is not None and (network is not None or settings.detection_probability < 1.0):
@@ -158,10 +158,12 @@ def simulate(
                 first.look(t, float(tr.p[0]), float(tr.p[1]))
         if n_targets and len(found) == n_targets and all_found_t is None:
             all_found_t = t
+            stop_t = fly_on_until_s(t, grid.width_m * grid.height_m, settings.sensor_side_m,
+                                    settings.vmax_mps, len(tracks))
             if safety is not None:  # as they stood when the real targets were all found
                 safety_counts = [dict(tr.envelope.counts) for tr in tracks]
         if all_found_t is not None and (
-                first is None or first.done() or t >= FLY_ON_FACTOR * all_found_t):
+                first is None or first.done() or t >= stop_t):
             break
         for tr in tracks:
             _maybe_replan(tr, t)

@@ -15,8 +15,8 @@ Scenes whose targets come in strata (the adversarial prior: n_s of them from eac
 several densities f_s) use G = prod_s F_s^n_s. The run flies on after its real targets
 are all found until G >= 1 - :data:`RESIDUAL`, so the integrals are cut where at most
 that much probability is left; ``p_unfound`` is 1 - G when the flight ended (budget,
-every vehicle idle, or :data:`FLY_ON_FACTOR` times the real find-all time): above the
-residual, the expectation is not defined.
+every vehicle idle, or :func:`fly_on_until_s`): above the residual, the expectation is
+not defined.
 
 For evaluation only: planners never see the truth.
 """
@@ -32,9 +32,18 @@ from gcs.planner.grid import Grid
 
 #: the flight stops once all targets of a draw are found with this much probability left
 RESIDUAL = 1e-3
-#: ... or at this multiple of the time its real targets were all found (a bound on the
-#: suite's cost: a method that needs more has no expectation, reported as such)
+#: ... or at this multiple of the longer of the time its real targets were all found
+#: and the time the fleet would take to sweep the whole map once at Vmax (a bound on
+#: the suite's cost that does not cut short a method that found its real targets
+#: early; one that needs more has no expectation, reported as such)
 FLY_ON_FACTOR = 2.0
+
+
+def fly_on_until_s(all_found_s: float, area_m2: float, side_m: float, vmax_mps: float,
+                   vehicles: int) -> float:
+    """When a flight flying on for the expectation stops at the latest."""
+    sweep_s = area_m2 / (side_m * vmax_mps * max(vehicles, 1))
+    return FLY_ON_FACTOR * max(all_found_s, sweep_s)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -147,8 +147,9 @@ def _markdown(plan: SuitePlan, runs, oracle, *, command: str, elapsed_s: float, 
         "first looked at (`gcs.bench.expected`). Only the scene seeds vary: mean ± std "
         "over them, and the ratio of means to zig-zag's. — [k/n]: in k seeds more than "
         "0.1% of the draws were still unfound when the flight ended (the time budget, a "
-        "stalled method, or twice the time its real targets took, which bounds the "
-        "suite's cost).",
+        "stalled method, or twice the longer of the time its real targets took and the "
+        "time the fleet needs to sweep the map once at Vmax, which bounds the suite's "
+        "cost).",
         "",
         *report.table_expected(plan, runs),
         "",
