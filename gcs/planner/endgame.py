@@ -212,21 +212,25 @@ def rollout_segment(
     transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
     rate = mass[:, None] / (transit + cost[:, None])
     moves = np.argsort(-rate, axis=None, kind="stable")[:candidates].tolist()
+    # metres from every end (i, a) to every end (j, b) plus segment j's cost, once: the
+    # same numbers the greedy step would compute from where it stands
+    step = np.linalg.norm(ends[None, None] - ends[:, :, None, None], axis=4) \
+        + cost[None, None, :, None]  # (n, 2, n, 2)
     best_move, best_total = moves[0], np.inf
     for move in moves:
         i, first = divmod(move, 2)
         left = np.ones(len(segments), dtype=bool)
         left[i] = False
-        at, flown = ends[i, 1 - first], transit[i, first] + cost[i]
+        at, flown = (i, 1 - first), transit[i, first] + cost[i]
         total = mass[i] * flown
         while total < best_total and left.any():
             idx = np.flatnonzero(left)
-            c = np.linalg.norm(ends[idx] - at, axis=2) + cost[idx, None]  # (m, 2)
+            c = step[at][idx]  # (m, 2)
             j = int(np.argmax(mass[idx, None] / c))
-            r, end = idx[j // 2], j % 2
+            r, end = int(idx[j // 2]), j % 2
             flown += c.flat[j]
             total += mass[r] * flown
-            at = ends[r, 1 - end]
+            at = (r, 1 - end)
             left[r] = False
         if total < best_total:  # partial sums only grow: a cut-off tour is not better
             best_move, best_total = move, total
