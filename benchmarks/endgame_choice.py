@@ -69,14 +69,14 @@ def main(argv: list[str] | None = None) -> int:
     cases = [(str(args.missions_dir / f"{s}.toml"), k, n, r)
              for s in scenes for n in fleets for k in range(first, stop) for r in rollouts]
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        got = dict(zip(cases, pool.map(fly, cases), strict=True))
+        got = {c: np.nan if v is None else v
+               for c, v in zip(cases, pool.map(fly, cases), strict=True)}
     names = [f"rollout {r}" if r > 1 else "greedy (0)" for r in rollouts]
     rows = []
     for s in scenes:
         for n in fleets:
-            per = np.array([[got[(str(args.missions_dir / f"{s}.toml"), k, n, r)]
-                             if got[(str(args.missions_dir / f"{s}.toml"), k, n, r)]
-                             is not None else np.nan for r in rollouts]
+            path = str(args.missions_dir / f"{s}.toml")
+            per = np.array([[got[(path, k, n, r)] for r in rollouts]
                             for k in range(first, stop)])  # (seeds, settings)
             base = per[:, 0]
             cells = [f"{np.nanmean(per[:, 0]):.0f}"]
