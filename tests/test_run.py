@@ -23,6 +23,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # the issue's command runs at speedup 10 (about 45 s wall on 2 cores); at 20 the planner
 # step's latency (up to 0.6 s of mission time) pushes the working-time gap to 12-16%
 SPEEDUP = 10
+# three agent and three vehicle-sim processes share the 2 cores: at speedup 10 a
+# scheduling stall of 0.1 s wall is the 1 s setpoint loss that trips PX4's offboard
+# failsafe, so the demo flies at 5 (about 95 s wall)
+CLIENTS_SPEEDUP = 5
 
 
 def child_env() -> dict[str, str]:
@@ -205,7 +209,11 @@ def mavsdk_demo(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("demo_mavsdk")
     mission = demo_variant(tmp, {3: "mavsdk"})
     out = tmp / "out"
-    proc = gcs_run(mission, out)
+    # MAVSDK's setpoints take one more hop (its C++ thread, then a Python callback that
+    # needs the GIL while the three planners run) before our link stamps them; at speedup
+    # 10 a 50 ms wall stall at the search's start (measured: up to 0.55 s of mission time,
+    # every vehicle at once) left 9 in a 1-s window, so this demo flies at 5
+    proc = gcs_run(mission, out, speedup=CLIENTS_SPEEDUP, timeout_s=240)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return out, json.loads((out / "report.json").read_text()), proc
 
@@ -274,10 +282,6 @@ def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path)
         assert runs[vid]["coverage_merged"] > 0  # covered ground is shared live (the CRDT)
 
 
-# three agent and three vehicle-sim processes share the 2 cores: at speedup 10 a
-# scheduling stall of 0.1 s wall is the 1 s setpoint loss that trips PX4's offboard
-# failsafe, so the demo flies at 5 (about 95 s wall)
-CLIENTS_SPEEDUP = 5
 
 
 def test_demo_flies_with_every_agent_a_separate_process_in_client_mode_of_a_router(tmp_path):

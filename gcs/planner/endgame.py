@@ -216,24 +216,27 @@ def rollout_segment(
     # same numbers the greedy step would compute from where it stands
     step = np.linalg.norm(ends[None, None] - ends[:, :, None, None], axis=4) \
         + cost[None, None, :, None]  # (n, 2, n, 2)
-    best_move, best_total = moves[0], np.inf
-    for move in moves:
-        i, first = divmod(move, 2)
-        left = np.ones(len(segments), dtype=bool)
-        left[i] = False
-        at, flown = (i, 1 - first), transit[i, first] + cost[i]
-        total = mass[i] * flown
-        while total < best_total and left.any():
-            idx = np.flatnonzero(left)
-            c = step[at][idx]  # (m, 2)
-            j = int(np.argmax(mass[idx, None] / c))
-            r, end = int(idx[j // 2]), j % 2
-            flown += c.flat[j]
-            total += mass[r] * flown
-            at = (r, 1 - end)
-            left[r] = False
-        if total < best_total:  # partial sums only grow: a cut-off tour is not better
-            best_move, best_total = move, total
+    # the candidates' greedy completions run side by side, one segment per round: each
+    # row does the sequence of operations a lone completion would, so the totals are
+    # the same numbers (and the first least total wins, as one by one)
+    k, n = len(moves), len(segments)
+    first_seg, first_end = np.divmod(np.asarray(moves), 2)
+    rows = np.arange(k)
+    left = np.ones((k, n), dtype=bool)
+    left[rows, first_seg] = False
+    at_seg, at_end = first_seg, 1 - first_end
+    flown = transit[first_seg, first_end] + cost[first_seg]
+    total = mass[first_seg] * flown
+    for _ in range(n - 1):
+        c = step[at_seg, at_end]  # (k, n, 2)
+        score = np.where(left[:, :, None], mass[None, :, None] / c, -np.inf)
+        j = np.argmax(score.reshape(k, -1), axis=1)
+        seg, end = np.divmod(j, 2)
+        flown = flown + c[rows, seg, end]
+        total = total + mass[seg] * flown
+        left[rows, seg] = False
+        at_seg, at_end = seg, 1 - end
+    best_move = moves[int(np.argmin(total))]
     i, first = divmod(best_move, 2)
     return ends[i, first], ends[i, 1 - first], float(rate.flat[best_move])
 
