@@ -126,3 +126,23 @@ def test_endgame_choice_benchmark_runs(tmp_path):
                                 "--out", str(out)]) == 0
     text = out.read_text()
     assert "machine:" in text and "| tiny | 1 | path m |" in text and "shorter on" in text
+
+
+def test_find_all_seeds_benchmark_runs(tmp_path):
+    from benchmarks import find_all_seeds
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert find_all_seeds.main(["--scenes", "tiny", "--missions-dir", str(tmp_path),
+                                "--seeds", "0:2", "--vehicles", "1", "--jobs", "1",
+                                "--extra", "tiny:1:spiral", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "machine:" in text and "| tiny | 1 | path m | **lookahead** |" in text
+    assert "| tiny | 1 | path m | zigzag |" in text and "| tiny | 1 | path m | spiral |" in text
+
+
+def test_find_all_seeds_names_a_bad_extra_cell():
+    from benchmarks import find_all_seeds
+
+    with pytest.raises(SystemExit, match="--extra: expected scene:vehicles:planner"):
+        find_all_seeds.parse_extra("scene3:1")
