@@ -15,6 +15,7 @@ from pathlib import Path
 
 from gcs.clock import perf_timer
 from gcs.journal import JournalError
+from gcs.memory import tune_allocator
 from gcs.metrics import write_json
 from gcs.mission import (
     GeneratorParamError,
@@ -39,6 +40,7 @@ class UsageError(Exception):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    tune_allocator()  # map-sized arrays back to the system when freed (gcs.memory)
     parser = _parser()
     args = parser.parse_args(argv)
     try:

@@ -58,8 +58,11 @@ class Coverage:
     """One replica of the CRDT state."""
 
     def __init__(self, base: np.ndarray) -> None:
-        self.base = np.asarray(base, dtype=np.float64).ravel().copy()
-        self.values = self.base.copy()
+        self.values = np.asarray(base, dtype=np.float64).ravel().copy()
+        #: the base's total belief (the base itself is not kept: a cell is below it exactly
+        #: when it was ever lowered, since values only go down; one bool a cell, not 8 bytes)
+        self.base_total = float(self.values.sum())
+        self.lowered = np.zeros(self.values.size, dtype=bool)
         self.found: dict[int, Detected] = {}
 
     def lower(self, cells: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -69,6 +72,7 @@ class Coverage:
         down = values < self.values[cells]
         idx = cells[down]
         self.values[idx] = values[down]
+        self.lowered[idx] = True
         return idx
 
     def add_found(self, d: Detected) -> bool:
@@ -86,7 +90,8 @@ class Coverage:
         return self.lower(s.cells, s.values)
 
     def known_cells(self) -> np.ndarray:
-        return np.flatnonzero(self.values < self.base)
+        """The cells below the base (ascending)."""
+        return np.flatnonzero(self.lowered)
 
     def same_state(self, other: Coverage) -> bool:
         return bool(np.array_equal(self.values, other.values)) and self.found == other.found

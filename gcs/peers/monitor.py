@@ -113,7 +113,7 @@ class MonitorState:
         """Prior belief mass cleared, in percent (None before any coverage message)."""
         if self.coverage is None or self.coverage_messages == 0:
             return None
-        total = float(self.coverage.base.sum())
+        total = self.coverage.base_total
         return 100.0 * (1.0 - float(self.coverage.values.sum()) / total) if total > 0 else 0.0
 
     def line(self, now_s: float) -> str:

@@ -212,14 +212,13 @@ def rollout_segment(
     transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
     rate = mass[:, None] / (transit + cost[:, None])
     moves = np.argsort(-rate, axis=None, kind="stable")[:candidates].tolist()
-    # metres from every end (i, a) to every end (j, b) plus segment j's cost, once: the
-    # same numbers the greedy step would compute from where it stands
-    step = np.linalg.norm(ends[None, None] - ends[:, :, None, None], axis=4) \
-        + cost[None, None, :, None]  # (n, 2, n, 2)
     # the candidates' greedy completions run side by side, one segment per round: each
     # row does the sequence of operations a lone completion would, so the totals are
-    # the same numbers (and the first least total wins, as one by one)
+    # the same numbers (and the first least total wins, as one by one). Each round
+    # measures from the k rows' ends to every end (k x n x 2): a table of every end to
+    # every end would be n^2 (96 MB of temporaries for 1000 segments, a 1000x1000 map)
     k, n = len(moves), len(segments)
+    ex, ey = ends[..., 0], ends[..., 1]  # (n, 2) each
     first_seg, first_end = np.divmod(np.asarray(moves), 2)
     rows = np.arange(k)
     left = np.ones((k, n), dtype=bool)
@@ -228,7 +227,10 @@ def rollout_segment(
     flown = transit[first_seg, first_end] + cost[first_seg]
     total = mass[first_seg] * flown
     for _ in range(n - 1):
-        c = step[at_seg, at_end]  # (k, n, 2)
+        # metres to each end plus that segment's cost (k, n, 2), as np.linalg.norm sums
+        dx = ex[None] - ex[at_seg, at_end][:, None, None]
+        dy = ey[None] - ey[at_seg, at_end][:, None, None]
+        c = np.sqrt(dx * dx + dy * dy) + cost[None, :, None]
         score = np.where(left[:, :, None], mass[None, :, None] / c, -np.inf)
         j = np.argmax(score.reshape(k, -1), axis=1)
         seg, end = np.divmod(j, 2)

@@ -52,6 +52,21 @@ def test_any_order_with_duplicates_gives_the_same_state(seed):
 
 
 @pytest.mark.parametrize("seed", range(10))
+def test_the_known_cells_are_those_below_the_base(seed):
+    """The replica keeps one bool per cell, not the base: known cells (what a snapshot
+    sends) are exactly the cells whose value is below where every replica started."""
+    rng = random.Random(50 + seed)
+    base = np.array([rng.choice([0.0, rng.random() / N]) for _ in range(N)])
+    c = Coverage(base)
+    for s in range(20):
+        m = _summary(rng, vehicle=2, seq=s)
+        c.merge(m)
+        c.merge(m)  # a duplicate, and values equal to the current ones, change nothing
+        assert np.array_equal(c.known_cells(), np.flatnonzero(c.values < base))
+    assert c.base_total == float(base.sum())
+
+
+@pytest.mark.parametrize("seed", range(10))
 def test_merging_replicas_is_associative_and_idempotent(seed):
     rng = random.Random(100 + seed)
     groups = [[_summary(rng, v, s) for s in range(8)] for v in (1, 2, 3)]

@@ -55,9 +55,11 @@ class _Sample:
         self.payload = _Payload(data)
 
 
+_PRIOR = np.random.default_rng(3).random((ROWS, COLS)) + 0.01
+
+
 def _receiver() -> tuple[ZenohPeerBus, CoverageSync, Belief]:
-    prior = np.random.default_rng(3).random((ROWS, COLS)) + 0.01
-    belief = Belief(Grid(ROWS, COLS, 1.0), prior)
+    belief = Belief(Grid(ROWS, COLS, 1.0), _PRIOR)
     bus = ZenohPeerBus(ZenohBusConfig(vehicle_id=ME, mission="m", n_cells=N), ManualClock())
     sync = CoverageSync(vehicle_id=ME, base=belief.values, coverage_period_s=1.0,
                         snapshot_period_s=10.0)
@@ -77,7 +79,8 @@ def _merge(bus: ZenohPeerBus, sync: CoverageSync, belief: Belief) -> None:
 def _sane(belief: Belief, sync: CoverageSync) -> None:
     assert np.isfinite(belief.values).all() and (belief.values >= 0).all()
     r = sync.replica.values
-    assert np.isfinite(r).all() and (r >= 0).all() and (r <= sync.replica.base).all()
+    base = Belief(Grid(ROWS, COLS, 1.0), _PRIOR).values.ravel()  # where every replica starts
+    assert np.isfinite(r).all() and (r >= 0).all() and (r <= base).all()
 
 
 def _b64(raw: bytes) -> str:
