@@ -74,8 +74,16 @@ class BusStats:
 
 def zenoh_config(cfg: ZenohBusConfig) -> zenoh.Config:
     """The session's config: the file (if any), then mode and endpoints; multicast scouting
-    is off unless the file turns it on (endpoints are explicit)."""
+    is off unless the file turns it on (endpoints are explicit).
+
+    Zenoh's shared-memory transport is always off, whatever the file says: peers talk
+    over the network, never through shared memory, the same on one machine as on many.
+    Zenoh (1.x) turns it on by default and then puts every message over 3 kB (coverage
+    summaries) in a 16 MB pool per process, which every other process on the machine
+    maps: 8 agents on one machine each showed 9 such pools, 144 MB of their 297 MB
+    peak RSS (benchmarks/results/scale.md)."""
     conf = zenoh.Config.from_file(str(cfg.config_file)) if cfg.config_file else zenoh.Config()
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     conf.insert_json5("mode", json.dumps(cfg.mode))
     if cfg.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))

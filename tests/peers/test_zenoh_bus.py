@@ -206,3 +206,44 @@ def test_a_zenoh_json5_config_file_passes_through(tmp_path):
             subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
         assert bus_b.stats.received > 0
         assert all(m.id == 1 for m in bus_b.drain(2))
+
+
+def test_shared_memory_is_off_even_if_the_config_file_turns_it_on(tmp_path):
+    conf = tmp_path / "zenoh.json5"
+    conf.write_text('{ transport: { shared_memory: { enabled: true } } }\n')
+    for cfg in (ZenohBusConfig(vehicle_id=1, mission="itest"),
+                ZenohBusConfig(vehicle_id=1, mission="itest", config_file=conf)):
+        assert zenoh_config(cfg).get_json("transport/shared_memory/enabled") == "false"
+
+
+def _zenoh_shm_maps() -> list[str]:
+    return [line for line in Path("/proc/self/maps").read_text().splitlines()
+            if line.endswith(".zenoh")]
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/self/maps")
+def test_a_large_coverage_summary_crosses_over_the_network_not_shared_memory():
+    """Zenoh would put a message over 3 kB in a shared-memory pool that the receiver
+    maps (/dev/shm/*.zenoh); ours goes over the loopback link and maps none."""
+    import numpy as np
+
+    from gcs.peers.crdt import CoverageSummary
+
+    (port,) = _ports(1)
+    clock = ManualClock()
+    n = 20_000
+    a = ZenohBusConfig(vehicle_id=1, mission="itest", listen=(_ep(port),), n_cells=n)
+    b = ZenohBusConfig(vehicle_id=2, mission="itest", connect=(_ep(port),), n_cells=n)
+    cells = np.arange(0, n, 2, dtype=np.int64)
+    values = np.random.default_rng(0).random(len(cells)) / n  # incompressible: ~100 kB
+    with ZenohPeerBus(a, clock) as bus_a, ZenohPeerBus(b, clock) as bus_b:
+        for k in range(200):
+            bus_a.publish(CoverageSummary(vehicle=1, seq=k + 1, t_s=0.0, snapshot=True,
+                                          cells=cells, values=values))
+            if bus_b.stats.received:
+                break
+            subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
+        assert bus_b.stats.received > 0 and bus_a.stats.published_bytes > 3072 * (k + 1)
+        got = [m for m in bus_b.drain(2) if isinstance(m, CoverageSummary)]
+        assert got and np.array_equal(got[0].values, values)
+        assert _zenoh_shm_maps() == []
