@@ -186,15 +186,14 @@ class LookaheadPlanner:
         field = belief.values if slab is None else np.where(slab.mask, belief.values, 0.0)
         along = None if slab is None else slab.along_x
         segments = lane_segments(self.grid, field, side, floor, along_x=along)
-        entry, exit_, rate = best_segment(segments, p, side)
-        if not self._sweeping:
+        if not self._sweeping:  # the switch compares the tree with the best rate
+            _, _, rate = best_segment(segments, p, side)
             tree_rate = 0.0 if best is None else best.gain / self._discounted_reach_m
             if tree_rate >= self.settings.endgame_ratio * rate:
                 return None
             self._sweeping = True  # one way: mixing the two fragments the remnants
-        if self.settings.endgame_rollout > 1:
-            entry, exit_, _ = rollout_segment(segments, p, side,
-                                              self.settings.endgame_rollout)
+        # (rollout 0 or 1, or a single segment: best_segment's greedy choice)
+        entry, exit_, _ = rollout_segment(segments, p, side, self.settings.endgame_rollout)
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         return self._route.plan(now_s, state, mode="sweep")
