@@ -58,12 +58,21 @@ def parse_extra(text: str) -> list[tuple[str, int, str]]:
     return out
 
 
-def _mean_std(xs: np.ndarray) -> str:
+def _mean_std(xs: np.ndarray, *, counted: bool = True) -> str:
+    """Mean ± std over the finite values, with [finite/all] if ``counted``."""
     ok = xs[np.isfinite(xs)]
+    count = f" [{len(ok)}/{len(xs)}]" if counted else ""
     if len(ok) == 0:
-        return f"— [0/{len(xs)}]"
+        return f"—{count}"
     spread = f" ± {np.std(ok):.0f}" if len(ok) > 1 else ""
-    return f"{np.mean(ok):.0f}{spread} [{len(ok)}/{len(xs)}]"
+    return f"{np.mean(ok):.0f}{spread}{count}"
+
+
+def case_of(missions_dir: Path, scene: str, vehicles: int, planner: str, seed: int) -> Case:
+    """The suite's case for one (scene, fleet, planner, seed)."""
+    return Case(table="single" if vehicles == 1 else "multi",
+                mission=str(missions_dir / f"{scene}.toml"), planner=planner,
+                vehicles=vehicles, seed=seed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,8 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         if (s, n) not in cells:
             raise SystemExit(f"--extra: {s}:{n} is not among --scenes x --vehicles")
         cells[(s, n)].append(p)
-    cases = [Case(table="single" if n == 1 else "multi",
-                  mission=str(args.missions_dir / f"{s}.toml"), planner=p, vehicles=n, seed=k)
+    cases = [case_of(args.missions_dir, s, n, p, k)
              for (s, n), ps in cells.items() for p in ps for k in seeds]
     got: dict[Case, tuple[float, float]] = {}
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
@@ -102,9 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for (s, n), ps in cells.items():
         def per(p: str, which: int, s=s, n=n) -> np.ndarray:
-            return np.array([got[Case(table="single" if n == 1 else "multi",
-                                      mission=str(args.missions_dir / f"{s}.toml"),
-                                      planner=p, vehicles=n, seed=k)][which] for k in seeds])
+            return np.array([got[case_of(args.missions_dir, s, n, p, k)][which]
+                             for k in seeds])
         ours = per(OURS, 0)
         for p in ps:
             real, expected = per(p, 0), per(p, 1)
@@ -119,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
             name = f"**{p}**" if p == OURS else p
             rows.append(f"| {s} | {n} | {unit} | {name} | {_mean_std(real)} | "
                         f"{'' if p == OURS else f'{ratio:.2f} ({int(both.sum())})'} | {wins} | "
-                        f"{_mean_std(expected).split(' [')[0]} |")
+                        f"{_mean_std(expected, counted=False)} |")
     text = "\n".join([
         "# Real-target find-all on fresh scene seeds",
         "",
