@@ -146,3 +146,23 @@ def test_find_all_seeds_names_a_bad_extra_cell():
 
     with pytest.raises(SystemExit, match="--extra: expected scene:vehicles:planner"):
         find_all_seeds.parse_extra("scene3:1")
+
+
+def test_suite_time_benchmark_runs(tmp_path):
+    from benchmarks import suite_time
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert suite_time.main(["--scenes", str(tmp_path / "tiny.toml"), "--planners",
+                            "zigzag,lookahead", "--tables", "single,multi", "--jobs", "1",
+                            "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "machine:" in text and "| zigzag | 2 |" in text and "| lookahead | 2 |" in text
+    assert "no verdict" in text  # a part of the suite is not the goal's suite
+
+
+def test_suite_time_names_an_empty_selection():
+    from benchmarks import suite_time
+
+    with pytest.raises(SystemExit, match="--planners/--tables: no case"):
+        suite_time.main(["--planners", "no-such-planner"])
