@@ -6,6 +6,7 @@ lower-left corner. All positions are ENU metres.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -74,8 +75,10 @@ class Grid:
         h = 0.5 * side_m
         c = self.cell_m
         # centre (j + 0.5) c in [x - h, x + h]  <=>  j in [(x - h)/c - 0.5, (x + h)/c - 0.5]
-        j0 = max(int(np.ceil((x_m - h) / c - 0.5)), 0)
-        j1 = min(int(np.floor((x_m + h) / c - 0.5)) + 1, self.cols)
-        i0 = max(int(np.ceil((y_m - h) / c - 0.5)), 0)
-        i1 = min(int(np.floor((y_m + h) / c - 0.5)) + 1, self.rows)
+        # (math's floor and ceil: the same integers as numpy's, without numpy's per-call
+        # cost; the simulator calls this several times per vehicle per tick)
+        j0 = max(math.ceil((x_m - h) / c - 0.5), 0)
+        j1 = min(math.floor((x_m + h) / c - 0.5) + 1, self.cols)
+        i0 = max(math.ceil((y_m - h) / c - 0.5), 0)
+        i1 = min(math.floor((y_m + h) / c - 0.5) + 1, self.rows)
         return slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
