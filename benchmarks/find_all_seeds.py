@@ -21,10 +21,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from benchmarks.machine import command_line, emit, header, single_thread
+from benchmarks.machine import command_line, emit, fly_all, header, single_thread
 
 single_thread()
 
@@ -100,13 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         cells[(s, n)].append(p)
     cases = [case_of(args.missions_dir, s, n, p, k)
              for (s, n), ps in cells.items() for p in ps for k in seeds]
-    got: dict[Case, tuple[float, float]] = {}
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {pool.submit(measure, c): c for c in cases}
-        for done, fut in enumerate(as_completed(futures), start=1):
-            got[futures[fut]] = fut.result()
-            print(f"\r{done}/{len(cases)} runs", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    got = fly_all(measure, cases, args.jobs)
     rows = []
     for (s, n), ps in cells.items():
         def per(p: str, which: int, s=s, n=n) -> np.ndarray:

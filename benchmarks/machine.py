@@ -7,10 +7,17 @@ import datetime as _dt
 import os
 import platform
 import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import scipy
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 #: the paper's settings (lookahead 5, Vmax 2 m/s, Amax 2 m/s^2, 5 m footprint) as the
 #: [search] table of a mission file, for the benchmarks that write their own missions
@@ -61,3 +68,18 @@ def emit(text: str, out: Path | None) -> None:
         out.write_text(text)
     else:
         print(text)
+
+
+def fly_all(fn: Callable[[T], R], cases: Sequence[T], jobs: int) -> dict[T, R]:
+    """``fn`` of every case in ``jobs`` worker processes, with a progress line on
+    stderr (runs done, wall seconds); the results keyed by case."""
+    got: dict[T, R] = {}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(fn, c): c for c in cases}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            got[futures[fut]] = fut.result()
+            print(f"\r{done}/{len(cases)} runs, {time.perf_counter() - t0:.0f} s", end="",
+                  file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    return got

@@ -19,10 +19,9 @@ import argparse
 import sys
 import time
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from benchmarks.machine import command_line, emit, header, single_thread
+from benchmarks.machine import command_line, emit, fly_all, header, single_thread
 
 single_thread()
 
@@ -58,15 +57,8 @@ def main(argv: list[str] | None = None) -> int:
              if c.table in tables and (not planners or c.planner in planners)]
     if not cases:
         raise SystemExit("--planners/--tables: no case of the suite is left to fly")
-    got: dict[Case, tuple[float, float]] = {}
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        futures = {pool.submit(timed, c): c for c in cases}
-        for done, fut in enumerate(as_completed(futures), start=1):
-            got[futures[fut]] = fut.result()
-            print(f"\r{done}/{len(cases)} runs, {time.perf_counter() - t0:.0f} s",
-                  end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    got = fly_all(timed, cases, args.jobs)
     wall = time.perf_counter() - t0
     total = sum(w for w, _ in got.values())
     by_planner: dict[str, float] = defaultdict(float)
