@@ -109,6 +109,7 @@ class LookaheadPlanner:
         )
         self._fallback: tuple[np.ndarray, float] | None = None
         self._route: RouteFollower | None = None
+        self._route_in_band = False  # the route's segment was laid in a work band
         self._sweeping = False
         # a branch's length at cruise, each step weighted like its reward
         self._discounted_reach_m = sum(
@@ -196,6 +197,7 @@ class LookaheadPlanner:
         entry, exit_, _ = rollout_segment(segments, p, side, self.settings.endgame_rollout)
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
+        self._route_in_band = slab is not None
         return self._route.plan(now_s, state, mode="sweep")
 
     def _work(self, p: np.ndarray, peers, belief: Belief) -> tuple[float, Slab | None] | None:
@@ -227,14 +229,23 @@ class LookaheadPlanner:
         """Whether the segment being swept still ends on work of this vehicle's share
         (its band ``slab``, None: the whole map). Only peers change that: the share moves
         when they are first heard, join or vanish, and one may sweep the lane's end.
-        Alone, a vehicle flies every segment it chose to its end."""
+        Alone, a vehicle flies every segment it chose to its end.
+
+        Once the vehicle has reached the entry of a segment it laid in its band, only the
+        work at the segment's end counts, not the band: the bands follow the work, so the
+        boundary between two of them moves back and forth as the two vehicles' paces
+        differ, and a lane abandoned half-swept when it changed hands was left as a
+        remnant that one of them later flew back for (the three-UAV tail, README "How the
+        search works", step 5). A segment laid over the whole map (alone, or its band
+        done) is dropped as before: it may cross every band."""
         if not peers:
             return True
         end = self._route.waypoints[-1]
         rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
                                              self.settings.sensor_side_m)
         here = belief.values[rows, cols] > floor
-        if slab is not None:
+        entered = self._route_in_band and self._route.index >= 1
+        if slab is not None and not entered:
             here &= (slab.lines[cols][None, :] if slab.split_x else slab.lines[rows][:, None])
         return bool(here.any())
 

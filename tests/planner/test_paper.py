@@ -142,3 +142,38 @@ def test_peers_split_the_endgame_into_disjoint_bands():
         assert plan.mode == "sweep"
         ends[vid] = planner._route.waypoints
     assert ends[1][:, 0].max() < 60.0 < ends[2][:, 0].min()
+
+
+def test_a_lane_entered_is_swept_to_its_end_when_the_band_boundary_moves_past_it():
+    """The bands follow the work, so a boundary between two moves as their paces differ.
+    A vehicle that has not reached its segment yet drops it when the segment's end leaves
+    its band (the neighbour will sweep it); one already sweeping it keeps going to the end,
+    since abandoning a lane half-swept leaves a remnant to be fetched later."""
+    from gcs.planner.endgame import work_slab
+    from gcs.planner.route import RouteFollower
+
+    grid = Grid(60, 120, 1.0)
+    belief = Belief(grid, np.ones(grid.shape))
+    starts = {1: np.array([10.0, 2.5]), 2: np.array([110.0, 2.5])}
+    planner = LookaheadPlanner(grid, SearchSettings(), vehicle_id=1, starts_xy_m=starts)
+    floor = 0.0
+    # the lane x in [55, 60) run north, in vehicle 1's band while the work is even
+    lane = np.array([[57.5, 2.5], [57.5, 57.5]])
+    even = work_slab(grid, belief.values > floor, 1, starts, 5.0)
+    assert even.lines[55:60].all()
+    # vehicle 2 is ahead: its half holds less work left, and the boundary moves into
+    # vehicle 1's half, past the lane
+    belief.values[:, 70:] = 0.0
+    moved = work_slab(grid, belief.values > floor, 1, starts, 5.0)
+    assert not moved.lines[55:60].any()
+    peers = {2: starts[2]}
+    planner._route = RouteFollower(grid, planner.settings, lane)
+    planner._route_in_band = True
+    assert not planner._still_mine(peers, belief, floor, moved)  # not reached: dropped
+    planner._route.index = 1  # the entry reached: sweeping it
+    assert planner._still_mine(peers, belief, floor, moved)
+    planner._route_in_band = False  # laid over the whole map: it may cross every band
+    assert not planner._still_mine(peers, belief, floor, moved)
+    planner._route_in_band = True
+    belief.values[55:60, 55:60] = 0.0  # its end swept (by anyone): done with it
+    assert not planner._still_mine(peers, belief, floor, moved)

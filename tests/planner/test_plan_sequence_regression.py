@@ -6,7 +6,9 @@ every plan's goal, mode and gain, and the mission's detections and path lengths,
 with the sequences recorded before the optimisations (tests/planner/plan_sequences.py,
 data in tests/planner/data/plan_sequences.npz). The endgame's rollout changed the plans on
 purpose: the recorded cases fly with ``endgame_rollout = 0`` (the greedy choice they were
-recorded with), and cases with the default rollout were recorded when it came.
+recorded with), and cases with the default rollout were recorded when it came. Three-vehicle
+``lookahead`` cases were re-recorded when a lane a vehicle has entered came to be swept to
+its end whatever the bands do (2026-12-14: one of the four changed, thrash with rollout 8).
 """
 
 import sys
