@@ -17,11 +17,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
-from benchmarks.machine import command_line, emit, header, single_thread
+from benchmarks.machine import (
+    command_line,
+    emit,
+    fly_all,
+    header,
+    int_list,
+    seed_span,
+    single_thread,
+)
 
 single_thread()
 
@@ -56,21 +63,20 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.endgame_choice")
     ap.add_argument("--scenes", default="scene1,scene2,scene3,adversarial")
     ap.add_argument("--missions-dir", type=Path, default=ROOT / "missions")
-    ap.add_argument("--seeds", default="10:13", help="seed indices first:stop (10:13)")
-    ap.add_argument("--vehicles", default="1,3")
-    ap.add_argument("--rollouts", default="0,8", help="endgame_rollout values; first: base")
+    ap.add_argument("--seeds", type=seed_span, default="10:13",
+                    help="seed indices first:stop (10:13)")
+    ap.add_argument("--vehicles", type=int_list, default="1,3")
+    ap.add_argument("--rollouts", type=int_list, default="0,8",
+                    help="endgame_rollout values; first: base")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
-    first, stop = (int(x) for x in args.seeds.split(":"))
+    first, stop = args.seeds.start, args.seeds.stop
     scenes = args.scenes.split(",")
-    fleets = [int(x) for x in args.vehicles.split(",")]
-    rollouts = [int(x) for x in args.rollouts.split(",")]
+    fleets, rollouts = args.vehicles, args.rollouts
     cases = [(str(args.missions_dir / f"{s}.toml"), k, n, r)
              for s in scenes for n in fleets for k in range(first, stop) for r in rollouts]
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        got = {c: np.nan if v is None else v
-               for c, v in zip(cases, pool.map(fly, cases), strict=True)}
+    got = {c: np.nan if v is None else v for c, v in fly_all(fly, cases, args.jobs).items()}
     names = [f"rollout {r}" if r > 1 else "greedy (0)" for r in rollouts]
     rows = []
     for s in scenes:

@@ -23,7 +23,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from benchmarks.machine import command_line, emit, fly_all, header, single_thread
+from benchmarks.machine import (
+    command_line,
+    emit,
+    fly_all,
+    header,
+    int_list,
+    seed_span,
+    single_thread,
+)
 
 single_thread()
 
@@ -78,17 +86,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.find_all_seeds")
     ap.add_argument("--scenes", default="scene1,scene2,scene3,rough,adversarial")
     ap.add_argument("--missions-dir", type=Path, default=ROOT / "missions")
-    ap.add_argument("--seeds", default="20:30", help="seed indices first:stop (20:30)")
-    ap.add_argument("--vehicles", default="1,3")
+    ap.add_argument("--seeds", type=seed_span, default="20:30",
+                    help="seed indices first:stop (20:30)")
+    ap.add_argument("--vehicles", type=int_list, default="1,3")
     ap.add_argument("--planners", default=f"{OURS},zigzag", help=f"first must be {OURS}")
     ap.add_argument("--extra", default="", help="scene:vehicles:planner,... (one cell each)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
-    first, stop = (int(x) for x in args.seeds.split(":"))
-    seeds = range(first, stop)
+    seeds = args.seeds
+    first, stop = seeds.start, seeds.stop
     scenes = args.scenes.split(",")
-    fleets = [int(x) for x in args.vehicles.split(",")]
+    fleets = args.vehicles
     planners = args.planners.split(",")
     if planners[0] != OURS:
         raise SystemExit(f"--planners: the first must be {OURS}, got {planners[0]!r}")

@@ -3,6 +3,7 @@ paper's search settings the generated benchmark missions fly."""
 
 from __future__ import annotations
 
+import argparse
 import datetime as _dt
 import os
 import platform
@@ -68,6 +69,27 @@ def emit(text: str, out: Path | None) -> None:
         out.write_text(text)
     else:
         print(text)
+
+
+def seed_span(text: str) -> range:
+    """An argparse type: ``first:stop`` seed indices (``20:30`` is 20..29)."""
+    try:
+        first, stop = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected first:stop seed indices (as 20:30), got {text!r}") from None
+    if stop <= first:
+        raise argparse.ArgumentTypeError(f"expected first < stop, got {text!r}")
+    return range(first, stop)
+
+
+def int_list(text: str) -> list[int]:
+    """An argparse type: comma-separated integers (``1,3``)."""
+    try:
+        return [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers (as 1,3), got {text!r}") from None
 
 
 def fly_all(fn: Callable[[T], R], cases: Sequence[T], jobs: int) -> dict[T, R]:

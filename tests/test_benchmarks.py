@@ -166,3 +166,13 @@ def test_suite_time_names_an_empty_selection():
 
     with pytest.raises(SystemExit, match="--planners/--tables: no case"):
         suite_time.main(["--planners", "no-such-planner"])
+
+
+@pytest.mark.parametrize("text", ["20", "a:b", "30:20"])
+def test_a_bad_seed_span_is_named_with_what_was_expected(text, capsys):
+    from benchmarks import find_all_seeds
+
+    with pytest.raises(SystemExit) as exc:
+        find_all_seeds.main(["--seeds", text])
+    assert exc.value.code == 2
+    assert "argument --seeds: expected first" in capsys.readouterr().err

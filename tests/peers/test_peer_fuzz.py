@@ -56,6 +56,8 @@ class _Sample:
 
 
 _PRIOR = np.random.default_rng(3).random((ROWS, COLS)) + 0.01
+#: where every replica starts: the prior as the belief normalises it
+_BASE = Belief(Grid(ROWS, COLS, 1.0), _PRIOR).values.ravel()
 
 
 def _receiver() -> tuple[ZenohPeerBus, CoverageSync, Belief]:
@@ -79,8 +81,7 @@ def _merge(bus: ZenohPeerBus, sync: CoverageSync, belief: Belief) -> None:
 def _sane(belief: Belief, sync: CoverageSync) -> None:
     assert np.isfinite(belief.values).all() and (belief.values >= 0).all()
     r = sync.replica.values
-    base = Belief(Grid(ROWS, COLS, 1.0), _PRIOR).values.ravel()  # where every replica starts
-    assert np.isfinite(r).all() and (r >= 0).all() and (r <= base).all()
+    assert np.isfinite(r).all() and (r >= 0).all() and (r <= _BASE).all()
 
 
 def _b64(raw: bytes) -> str:
