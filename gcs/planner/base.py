@@ -31,7 +31,8 @@ class Plan:
 
     goal_xy_m: np.ndarray
     trajectory: Trajectory
-    #: "lookahead", "fallback", "sweep" (baselines), "hold" (nothing left to search)
+    #: "lookahead", "fallback", "sweep" (baselines), "hold" (nothing left to search),
+    #: "wait" (work is left, but a peer is nearer every piece of it: brake and stay)
     mode: str
     gain: float = 0.0
 

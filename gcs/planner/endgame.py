@@ -174,23 +174,64 @@ def work_slab(
 
 
 def best_segment(
-    segments: list[Segment], p_xy_m: np.ndarray, side_m: float
-) -> tuple[np.ndarray, np.ndarray, float]:
+    segments: list[Segment], p_xy_m: np.ndarray, side_m: float,
+    barred: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
     """The segment to sweep next from ``p_xy_m``: (entry, exit, belief per metre flown),
-    the rate being its mass / (transit to its nearer end + its length + S)."""
+    the rate being its mass / (transit to its nearer end + its length + S).
+
+    ``barred`` (n, 2) bool: the ends that may not be entered by (see
+    :func:`barred_entries`); None if every end is barred."""
     ends = np.array([[s.a_xy_m, s.b_xy_m] for s in segments])  # (n, 2, 2)
     transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
     length = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1)[:, None]
     mass = np.array([s.mass for s in segments])[:, None]
-    rate = mass / (transit + length + side_m)
+    rate = _unbarred(mass / (transit + length + side_m), barred)
     k = int(np.argmax(rate))
+    if not np.isfinite(rate.flat[k]):
+        return None
     i, first = k // 2, k % 2
     return ends[i, first], ends[i, 1 - first], float(rate.flat[k])
 
 
+def _unbarred(rate: np.ndarray, barred: np.ndarray | None) -> np.ndarray:
+    return rate if barred is None else np.where(barred, -np.inf, rate)
+
+
+def barred_entries(segments: list[Segment], p_xy_m: np.ndarray,
+                   peers_xy_m: list[np.ndarray], side_m: float) -> np.ndarray | None:
+    """(n, 2) bool: the segment ends (a, b) that :func:`peer_nearer` bars from
+    ``p_xy_m``; None without peers (or segments)."""
+    if not peers_xy_m or not segments:
+        return None
+    ends = np.array([[s.a_xy_m, s.b_xy_m] for s in segments])  # (n, 2, 2)
+    return peer_nearer(ends, p_xy_m, peers_xy_m, side_m)
+
+
+def peer_nearer(points_xy_m: np.ndarray, p_xy_m: np.ndarray,
+                peers_xy_m: list[np.ndarray], side_m: float) -> np.ndarray:
+    """Which ``points_xy_m`` (..., 2) a peer is nearer to than ``p_xy_m``, within one
+    footprint side ``side_m`` (its footprint is on them or about to be).
+
+    A vehicle must not be sent to such a point. Two vehicles sent to one point hold
+    each other off for ever: the separation rule makes them circle it, neither gets
+    within the route's arrival radius, and neither sweeps on (three UAVs circled one
+    lane's entry for 5800 s of a 6000 s flight, seen with a variant of the lane
+    direction rule). The nearest vehicle keeps the point, so one of them always may
+    go."""
+    pts = np.asarray(points_xy_m, dtype=np.float64)
+    own = np.linalg.norm(pts - np.asarray(p_xy_m, dtype=np.float64), axis=-1)
+    out = np.zeros(own.shape, dtype=bool)
+    for q in peers_xy_m:
+        d = np.linalg.norm(pts - np.asarray(q, dtype=np.float64), axis=-1)
+        out |= (d < side_m) & (d < own)
+    return out
+
+
 def rollout_segment(
-    segments: list[Segment], p_xy_m: np.ndarray, side_m: float, candidates: int
-) -> tuple[np.ndarray, np.ndarray, float]:
+    segments: list[Segment], p_xy_m: np.ndarray, side_m: float, candidates: int,
+    barred: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
     """The segment to sweep next, like :func:`best_segment`, but chosen by rollout.
 
     Each of the ``candidates`` best first moves by rate (a segment and the end to enter
@@ -203,15 +244,19 @@ def rollout_segment(
     that leaves fragments to be fetched later from far away. The rollout's tour is
     never worse than the greedy one on this cost (the greedy first move is a
     candidate). Returns (entry, exit, rate of the chosen move); ``candidates`` < 2 is
-    the greedy choice."""
+    the greedy choice. ``barred`` as for :func:`best_segment` (first moves only: the
+    completions are where this vehicle goes later, when the peers have moved on)."""
     if candidates < 2 or len(segments) < 2:
-        return best_segment(segments, p_xy_m, side_m)
+        return best_segment(segments, p_xy_m, side_m, barred)
     ends = np.array([[s.a_xy_m, s.b_xy_m] for s in segments])  # (n, 2, 2)
     mass = np.array([s.mass for s in segments])
     cost = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1) + side_m  # length + S
     transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
-    rate = mass[:, None] / (transit + cost[:, None])
-    moves = np.argsort(-rate, axis=None, kind="stable")[:candidates].tolist()
+    rate = _unbarred(mass[:, None] / (transit + cost[:, None]), barred)
+    moves = [m for m in np.argsort(-rate, axis=None, kind="stable")[:candidates].tolist()
+             if np.isfinite(rate.flat[m])]
+    if not moves:
+        return None
     # the candidates' greedy completions run side by side, one segment per round: each
     # row does the sequence of operations a lone completion would, so the totals are
     # the same numbers (and the first least total wins, as one by one). Each round

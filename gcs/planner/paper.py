@@ -37,8 +37,10 @@ from gcs.planner.config import SearchSettings
 from gcs.planner.endgame import (
     ActiveCells,
     Slab,
+    barred_entries,
     best_segment,
     lane_segments,
+    peer_nearer,
     rollout_segment,
     work_slab,
 )
@@ -179,7 +181,7 @@ class LookaheadPlanner:
             return None
         floor, slab = work
         route = self._route
-        if route is not None and not route.done and self._still_mine(peers, belief, floor,
+        if route is not None and not route.done and self._still_mine(p, peers, belief, floor,
                                                                       slab):
             plan = route.plan(now_s, state, mode="sweep")
             if plan is not None:
@@ -187,14 +189,20 @@ class LookaheadPlanner:
         field = belief.values if slab is None else np.where(slab.mask, belief.values, 0.0)
         along = None if slab is None else slab.along_x
         segments = lane_segments(self.grid, field, side, floor, along_x=along)
+        barred = barred_entries(segments, p, list(peers.values()), side)
         if not self._sweeping:  # the switch compares the tree with the best rate
-            _, _, rate = best_segment(segments, p, side)
+            first = best_segment(segments, p, side, barred)
+            rate = 0.0 if first is None else first[2]
             tree_rate = 0.0 if best is None else best.gain / self._discounted_reach_m
             if tree_rate >= self.settings.endgame_ratio * rate:
                 return None
             self._sweeping = True  # one way: mixing the two fragments the remnants
         # (rollout 0 or 1, or a single segment: best_segment's greedy choice)
-        entry, exit_, _ = rollout_segment(segments, p, side, self.settings.endgame_rollout)
+        choice = rollout_segment(segments, p, side, self.settings.endgame_rollout, barred)
+        if choice is None:  # a peer is nearer every entry: wait for it to sweep on
+            self._route = None
+            return self._wait(now_s, state, peers)
+        entry, exit_, _ = choice
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))
         self._route_in_band = slab is not None
@@ -225,7 +233,8 @@ class LookaheadPlanner:
             return floor, None
         return None
 
-    def _still_mine(self, peers, belief: Belief, floor: float, slab: Slab | None) -> bool:
+    def _still_mine(self, p: np.ndarray, peers, belief: Belief, floor: float,
+                    slab: Slab | None) -> bool:
         """Whether the segment being swept still ends on work of this vehicle's share
         (its band ``slab``, None: the whole map). Only peers change that: the share moves
         when they are first heard, join or vanish, and one may sweep the lane's end.
@@ -237,10 +246,18 @@ class LookaheadPlanner:
         differ, and a lane abandoned half-swept when it changed hands was left as a
         remnant that one of them later flew back for (the three-UAV tail, README "How the
         search works", step 5). A segment laid over the whole map (alone, or its band
-        done) is dropped as before: it may cross every band."""
+        done) is dropped as before: it may cross every band.
+
+        Nor is a segment still to be entered whose entry a peer has got nearer to
+        (:func:`gcs.planner.endgame.peer_nearer`): two vehicles held on one point by
+        the separation rule would circle it for ever."""
         if not peers:
             return True
-        end = self._route.waypoints[-1]
+        route = self._route
+        if route.index == 0 and peer_nearer(route.waypoints[0], p, list(peers.values()),
+                                            self.settings.sensor_side_m):
+            return False
+        end = route.waypoints[-1]
         rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
                                              self.settings.sensor_side_m)
         here = belief.values[rows, cols] > floor
@@ -276,6 +293,24 @@ class LookaheadPlanner:
     def _hold(self, now_s: float, state: VehicleState) -> Plan:
         """Nothing left to search: brake to a stop straight ahead."""
         return hold_plan(now_s, state, self.settings)
+
+    def _wait(self, now_s: float, state: VehicleState, peers) -> Plan:
+        """A peer is nearer every entry left: make way and wait, as "wait" (not "hold":
+        there is work left, and an idle vehicle ends its search). Within two footprint
+        sides of the nearest peer, the vehicle backs off to that distance; else it
+        brakes to a stop. Waiting where it was blocked the peer: the separation rule
+        held the peer off the entry 4.9 m away, its braking never ended, so it never
+        counted as arrived (small rough-prior scene, three UAVs, seed 0)."""
+        p = np.asarray(state.p_xy_m, dtype=np.float64)
+        clear = 2.0 * self.settings.sensor_side_m
+        near = min(peers.values(), key=lambda q: float(np.linalg.norm(p - q)))
+        gap = p - np.asarray(near, dtype=np.float64)
+        d = float(np.linalg.norm(gap))
+        if d >= clear:
+            plan = hold_plan(now_s, state, self.settings)
+            return Plan(goal_xy_m=plan.goal_xy_m, trajectory=plan.trajectory, mode="wait")
+        away = gap / d if d > 0 else np.array([1.0, 0.0])
+        return self._plan(now_s, state, p + away * (clear - d), "wait", 0.0)
 
     def _plan(self, now_s: float, state: VehicleState, goal, mode: str, gain: float) -> Plan:
         goal = self.grid.clamp(np.asarray(goal, dtype=np.float64))

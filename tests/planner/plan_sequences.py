@@ -19,7 +19,7 @@ from gcs.sim import fleet_for, simulate
 
 DATA = Path(__file__).parent / "data"
 STORE = DATA / "plan_sequences.npz"
-MODES = ("lookahead", "fallback", "sweep", "hold")
+MODES = ("lookahead", "fallback", "sweep", "hold", "wait")
 #: (mission file, planner, vehicles, simulated seconds, endgame_rollout). Rollout 0 is
 #: the endgame's greedy segment choice, as recorded at 1784bde; the cases with the
 #: default rollout (8) were added when it came (their plans differ from then on).

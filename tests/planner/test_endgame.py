@@ -4,6 +4,7 @@ import pytest
 from gcs.planner.belief import Belief
 from gcs.planner.endgame import (
     Segment,
+    barred_entries,
     best_segment,
     lane_segments,
     order_segments,
@@ -204,3 +205,25 @@ def test_the_rollout_tour_is_never_worse_than_the_greedy_one(seed):
         _tour_cost(segments, p, side, g[0], g[1]) * (1 + 1e-12)
     greedy = rollout_segment(segments, p, side, 0)  # no candidates: the greedy choice
     assert np.array_equal(greedy[0], g[0]) and np.array_equal(greedy[1], g[1])
+
+
+def test_an_end_a_peer_is_nearer_to_is_barred_and_the_next_best_move_is_taken():
+    # two vehicles sent to one point circle it for ever under the separation rule
+    segments = [_seg((10, 0), (40, 0), 30.0), _seg((0, 20), (30, 20), 3.0)]
+    p, side = np.array([0.0, 0.0]), 5.0
+    assert barred_entries(segments, p, [], side) is None  # alone: nothing barred
+    peer = np.array([12.0, 1.0])  # 2.2 m from (10, 0), nearer than this vehicle
+    barred = barred_entries(segments, p, [peer], side)
+    assert barred.tolist() == [[True, False], [False, False]]
+    entry, _, _ = best_segment(segments, p, side, barred)
+    assert np.array_equal(entry, [40, 0])  # the dense lane still, by its other end
+    r_entry, _, _ = rollout_segment(segments, p, side, 8, barred)
+    assert not any(np.array_equal(r_entry, e) for e in ([10, 0],))
+    # a peer as near but this vehicle nearer still: the end stays this vehicle's
+    assert not barred_entries(segments, np.array([10.5, 0.0]), [peer], side)[0, 0]
+    # a peer nearer, but a footprint or more away: not on it
+    assert not barred_entries(segments, np.array([40.0, 30.0]),
+                              [np.array([10.0, 6.0])], side)[0, 0]
+    every = np.ones((2, 2), dtype=bool)
+    assert best_segment(segments, p, side, every) is None
+    assert rollout_segment(segments, p, side, 8, every) is None

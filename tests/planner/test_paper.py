@@ -167,13 +167,48 @@ def test_a_lane_entered_is_swept_to_its_end_when_the_band_boundary_moves_past_it
     moved = work_slab(grid, belief.values > floor, 1, starts, 5.0)
     assert not moved.lines[55:60].any()
     peers = {2: starts[2]}
+    here = np.array([30.0, 2.5])
     planner._route = RouteFollower(grid, planner.settings, lane)
     planner._route_in_band = True
-    assert not planner._still_mine(peers, belief, floor, moved)  # not reached: dropped
+    assert not planner._still_mine(here, peers, belief, floor, moved)  # not reached: dropped
     planner._route.index = 1  # the entry reached: sweeping it
-    assert planner._still_mine(peers, belief, floor, moved)
+    assert planner._still_mine(here, peers, belief, floor, moved)
     planner._route_in_band = False  # laid over the whole map: it may cross every band
-    assert not planner._still_mine(peers, belief, floor, moved)
+    assert not planner._still_mine(here, peers, belief, floor, moved)
     planner._route_in_band = True
     belief.values[55:60, 55:60] = 0.0  # its end swept (by anyone): done with it
-    assert not planner._still_mine(peers, belief, floor, moved)
+    assert not planner._still_mine(here, peers, belief, floor, moved)
+
+
+def test_a_vehicle_waits_rather_than_join_a_peer_on_the_only_lane_left():
+    """Sent to the point a peer is on, two vehicles hold each other off for ever under
+    the separation rule (three were seen circling one lane's entry for 5800 s). A
+    vehicle that a peer has got nearer to every entry than waits, braking, as "wait",
+    not "hold" (there is work left, and an idle vehicle ends its search); the peer
+    takes the lane, and the vehicle goes on once the peer has moved off."""
+    grid = Grid(40, 120, 1.0)
+    prior = np.zeros(grid.shape)
+    prior[35:40, 100:103] = 1.0  # one short remnant, far beyond the tree's reach
+    belief = Belief(grid, prior)
+    starts = {1: np.array([30.0, 2.5]), 2: np.array([31.0, 2.5])}
+    s1 = LookaheadPlanner(grid, SearchSettings(), vehicle_id=1, starts_xy_m=starts)
+    here = (30.0, 30.0)
+    plan = s1.step(0.0, _state(here), {}, belief)  # not heard vehicle 2 yet
+    assert plan.mode == "sweep"
+    entry = s1._route.waypoints[0]
+    on_it = entry + [1.0, -1.0]  # vehicle 2, now heard, over that entry
+    plan = s1.step(2.5, _state(here, t=2.5), {2: on_it}, belief)
+    assert plan.mode == "wait"
+    assert np.linalg.norm(plan.goal_xy_m - here) < 1e-9  # braking where it is
+    # close to the peer it waits for, it makes way: backs off to two footprint sides,
+    # since waiting there held the peer off the entry (the separation rule)
+    close = on_it + [0.0, -3.0]
+    plan = s1.step(2.5, _state(close, t=2.5), {2: on_it}, belief)
+    assert plan.mode == "wait"
+    assert np.allclose(plan.goal_xy_m, on_it + [0.0, -10.0])
+    s2 = LookaheadPlanner(grid, SearchSettings(), vehicle_id=2, starts_xy_m=starts)
+    state2 = VehicleState(id=2, t_s=2.5, p_xy_m=on_it, v_xy_mps=np.zeros(2),
+                          a_xy_mps2=np.zeros(2))
+    assert s2.step(2.5, state2, {1: np.array(here)}, belief).mode != "wait"
+    away = np.array([60.0, 5.0])  # vehicle 2 moved off: vehicle 1 takes the remnant
+    assert s1.step(5.0, _state(here, t=5.0), {2: away}, belief).mode == "sweep"
