@@ -181,7 +181,7 @@ def best_segment(
     the rate being its mass / (transit to its nearer end + its length + S).
 
     ``barred`` (n, 2) bool: the ends that may not be entered by (see
-    :func:`barred_entries`); None if every end is barred."""
+    :func:`barred_entries`). Returns None if every end is barred."""
     ends = np.array([[s.a_xy_m, s.b_xy_m] for s in segments])  # (n, 2, 2)
     transit = np.linalg.norm(ends - np.asarray(p_xy_m, dtype=np.float64), axis=2)
     length = np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1)[:, None]

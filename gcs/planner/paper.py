@@ -55,6 +55,11 @@ FALLBACK_NEAR_SHARE = 0.5
 FALLBACK_KEEP_SHARE = 0.25
 #: belief left below this (of the prior's 1) is rounding error: nothing to search
 REMAINING_EPS = 1e-12
+#: a vehicle waiting for peers nearer every entry left (``LookaheadPlanner._wait``)
+#: takes the best one anyway after this long (s): far longer than a peer takes to
+#: sweep a lane's end and move off it, and the way out if the peer stays, as one that
+#: holds, its belief saying all is searched when this vehicle's does not
+WAIT_MAX_S = 30.0
 
 
 def box_mass(grid: Grid, field: np.ndarray, side_m: float) -> np.ndarray:
@@ -112,6 +117,7 @@ class LookaheadPlanner:
         self._fallback: tuple[np.ndarray, float] | None = None
         self._route: RouteFollower | None = None
         self._route_in_band = False  # the route's segment was laid in a work band
+        self._waiting_since: float | None = None  # waiting for peers (see _wait) since
         self._sweeping = False
         # a branch's length at cruise, each step weighted like its reward
         self._discounted_reach_m = sum(
@@ -200,8 +206,13 @@ class LookaheadPlanner:
         # (rollout 0 or 1, or a single segment: best_segment's greedy choice)
         choice = rollout_segment(segments, p, side, self.settings.endgame_rollout, barred)
         if choice is None:  # a peer is nearer every entry: wait for it to sweep on
-            self._route = None
-            return self._wait(now_s, state, peers)
+            if self._waiting_since is None:
+                self._waiting_since = now_s
+            if now_s - self._waiting_since < WAIT_MAX_S:
+                self._route = None
+                return self._wait(now_s, state, peers)
+            choice = rollout_segment(segments, p, side, self.settings.endgame_rollout)
+        self._waiting_since = None
         entry, exit_, _ = choice
         self._fallback = None
         self._route = RouteFollower(self.grid, self.settings, np.array([entry, exit_]))

@@ -5,7 +5,7 @@ from gcs.planner.base import VehicleState
 from gcs.planner.belief import Belief
 from gcs.planner.config import SearchSettings
 from gcs.planner.grid import Grid
-from gcs.planner.paper import LookaheadPlanner
+from gcs.planner.paper import WAIT_MAX_S, LookaheadPlanner
 from gcs.planner.rays import RayCaster, RayPyramid
 from gcs.planner.trajectory import max_speed_and_accel
 
@@ -212,3 +212,9 @@ def test_a_vehicle_waits_rather_than_join_a_peer_on_the_only_lane_left():
     assert s2.step(2.5, state2, {1: np.array(here)}, belief).mode != "wait"
     away = np.array([60.0, 5.0])  # vehicle 2 moved off: vehicle 1 takes the remnant
     assert s1.step(5.0, _state(here, t=5.0), {2: away}, belief).mode == "sweep"
+    # a peer that stays on it (one that holds, its belief saying all is searched when
+    # this vehicle's does not) is waited for WAIT_MAX_S, and then not any more
+    assert s1.step(10.0, _state(here, t=10.0), {2: on_it}, belief).mode == "wait"
+    late = 10.0 + WAIT_MAX_S
+    assert s1.step(late - 0.5, _state(here, t=late - 0.5), {2: on_it}, belief).mode == "wait"
+    assert s1.step(late, _state(here, t=late), {2: on_it}, belief).mode == "sweep"
