@@ -72,6 +72,12 @@ class AgentConfig:
 
 #: a peer message stamped further ahead of this agent's clock than this is dropped
 MAX_AHEAD_S = 30.0
+#: a peer's stamp that would move this agent's estimate of the peer's clock offset
+#: down (ahead) by more than this at once (s) is dropped and counted, unless
+#: OFFSET_CONFIRM messages in a row agree on the new offset (a clock that really
+#: jumped); stamps that agree again clear the count
+MAX_OFFSET_STEP_S = 5.0
+OFFSET_CONFIRM = 3
 
 
 class VehicleLost(ConnectionError):
@@ -117,7 +123,8 @@ class AgentRecord:
     coverage_merged: int = 0
     #: the vehicle's heartbeat stopped mid-flight and did not come back in time
     lost: bool = False
-    #: peer messages stamped more than MAX_AHEAD_S ahead of this agent's clock, dropped
+    #: peer messages stamped more than MAX_AHEAD_S ahead of this agent's clock, or (peers
+    #: in other processes) far ahead of the peer's clock offset, dropped
     peer_stamps_refused: int = 0
     #: link outages survived: lost_t_s, back_t_s (mission time), mode_back (the mode
     #: the vehicle's failsafe had put it in)
@@ -145,6 +152,7 @@ class Agent:
         self._last_local_t: float | None = None
         self._held: list = []
         self._peer_offset: dict[int, float] = {}
+        self._offset_outliers: dict[int, list[float]] = {}  # ages off the offset, in a row
         self._plan_task: asyncio.Future | None = None
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
@@ -492,7 +500,9 @@ class Agent:
             self.searcher.forget(vid)
         fresh = self.bus.drain(self.cfg.vehicle_id)
         if self.cfg.peers_elsewhere:
-            fresh = [self._on_my_clock(m, t) for m in fresh]
+            moved = [self._on_my_clock(m, t) for m in fresh]
+            fresh = [m for m in moved if m is not None]
+            rec.peer_stamps_refused += len(moved) - len(fresh)
         msgs = self._held + fresh
         # stamped ahead of this clock (the next tick's, as in gcs.sim): held, but not
         # for ever: a stamp far in the future is a broken or hostile peer (counted)
@@ -526,12 +536,35 @@ class Agent:
         held back, one behind would look stale and leave the partition. The offset is
         estimated per peer as the smallest age seen (offset plus the fastest delivery),
         the classic one-way estimate, so corrected ages stay >= 0 and delayed messages
-        still look delayed."""
+        still look delayed.
+
+        One stamp far off the rest must not set the offset for good: taken as the
+        smallest age, a stamp from far in the future made every later message of the
+        peer look ancient, and the peer left the partition. So an age more than
+        MAX_OFFSET_STEP_S off the offset counts as an outlier: below it (stamped ahead),
+        the message is dropped (None; counted by the caller); above it (late, or the
+        offset was set by such a stamp), it is moved by the offset as it stands. Once
+        OFFSET_CONFIRM outliers in a row agree within that step, the offset is taken
+        from them (a clock that jumped, or a first stamp that was the broken one)."""
         vid = msg.vehicle if isinstance(msg, (TargetReport, CoverageSummary)) else msg.id
         age = t - msg.t_s
         off = self._peer_offset.get(vid)
-        if off is None or age < off:
+        if off is None:
             off = self._peer_offset[vid] = age
+        elif abs(age - off) <= MAX_OFFSET_STEP_S:
+            self._offset_outliers.pop(vid, None)
+            if age < off:
+                off = self._peer_offset[vid] = age
+        else:
+            run = self._offset_outliers.setdefault(vid, [])
+            if run and abs(age - run[-1]) > MAX_OFFSET_STEP_S:
+                run.clear()
+            run.append(age)
+            if len(run) >= OFFSET_CONFIRM:
+                off = self._peer_offset[vid] = min(run)
+                self._offset_outliers.pop(vid, None)
+            elif age < off:
+                return None
         if isinstance(msg, CoverageSummary):
             found = tuple(replace(d, t_s=d.t_s + self._peer_offset.get(d.vehicle, off))
                           for d in msg.found)

@@ -79,3 +79,45 @@ def test_a_stamp_far_in_the_future_is_dropped_and_counted_not_held_for_ever():
     assert agent.record.peer_stamps_refused == 1 and len(agent._held) == 1
     agent._hear(101.0)
     assert 3 in agent.searcher.peers and 2 not in agent.searcher.peers and not agent._held
+
+
+def test_a_stamp_far_ahead_of_a_peers_clock_is_dropped_and_its_offset_kept():
+    """Taken as the smallest age, one stamp from far in the future set the peer's clock
+    offset for good: every later message of the peer looked ancient, and the peer left
+    the partition. Such a stamp is now dropped and counted."""
+    agent, bus = _agent(peers_elsewhere=True)
+    agent.searcher.peer_timeout_s = 5.0
+    for k in range(3):
+        bus.publish(_state(2, 130.0 - 0.1 * (k + 1), k + 1))  # 30 s ahead, 0.1-0.3 s late
+    agent._hear(100.0)
+    bus.publish(_state(2, 1e6, 4))  # a broken (or hostile) stamp
+    bus.publish(_state(2, 130.8, 5))
+    agent._hear(101.0)
+    assert agent.record.peer_stamps_refused == 1
+    heard = agent.searcher.peers[2]  # moved by the offset kept: 0.1 s later than fastest
+    assert heard.seq == 5 and 101.0 - heard.t_s == pytest.approx(0.1, abs=1e-9)
+    assert 2 in agent.searcher.peer_positions(101.0)
+
+
+def test_a_broken_first_stamp_sets_the_offset_only_until_the_peer_s_stamps_agree():
+    """The first stamp cannot be judged: if it was the broken one, the peer's next
+    messages disagree with the offset it set, and once OFFSET_CONFIRM of them agree
+    with each other the offset is taken from them, so the peer is back in the
+    partition."""
+    from gcs.agent import OFFSET_CONFIRM
+
+    agent, bus = _agent(peers_elsewhere=True)
+    agent.searcher.peer_timeout_s = 5.0
+    bus.publish(_state(2, 1e6, 1))
+    agent._hear(100.0)
+    t = 100.0
+    for k in range(OFFSET_CONFIRM):
+        t += 1.0
+        bus.publish(_state(2, t + 30.0 - 0.1, k + 2))  # 30 s ahead, 0.1 s late
+        agent._hear(t)
+    agent._hear(t + 0.5)  # the last is on this tick's stamp (the fastest delivery): held
+    heard = agent.searcher.peers[2]
+    assert heard.seq == OFFSET_CONFIRM + 1
+    assert heard.t_s == pytest.approx(t, abs=1e-9)
+    assert 2 in agent.searcher.peer_positions(t + 0.5)
+    assert agent.record.peer_stamps_refused == 0
