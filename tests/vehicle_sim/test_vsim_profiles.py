@@ -26,6 +26,20 @@ def set_px4_offboard(c):
     return c.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
 
 
+def enter_px4_offboard(c, send, sim_s: float = 1.5, attempts: int = 3) -> None:
+    """Stream setpoints for ``sim_s`` simulated seconds, then switch to OFFBOARD, where
+    that is a test's precondition, not what it tests (the stream rule has its own test).
+    The stream is timed in wall seconds at SPEEDUP, so a 0.1 s stall of this process
+    under CPU load is a 0.5 s gap for the vehicle, which restarts its stream (seen once
+    in CI): stream again and retry, as a ground station does, at most ``attempts``."""
+    for _ in range(attempts):
+        stream_for(c, sim_s / SPEEDUP, 5 * SPEEDUP, send)
+        ack = set_px4_offboard(c)
+        if ack.result != M.MAV_RESULT_TEMPORARILY_REJECTED:
+            break
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+
+
 def test_px4_offboard_needs_a_setpoint_stream(start_sim):
     sim = start_sim(profile="px4", speedup=SPEEDUP)
     c = start_sim.client(sim.ports()[0])
@@ -49,8 +63,7 @@ def test_px4_offboard_loss_fires_the_configured_failsafe(start_sim):
     sim = start_sim(profile="px4", speedup=SPEEDUP, params={"COM_OBL_RC_ACT": 4})
     c = start_sim.client(sim.ports()[0])
     arm_and_takeoff_px4(c)
-    stream_for(c, 1.5 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 1, 0, -2.5))
-    assert set_px4_offboard(c).result == M.MAV_RESULT_ACCEPTED
+    enter_px4_offboard(c, lambda: send_position(c, 1, 0, -2.5))
     stream_for(c, 1.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 1, 0, -2.5))
     t_stop = latest_time_ms(c)
     send_position(c, 1, 0, -2.5)  # the last setpoint
@@ -106,8 +119,7 @@ def test_px4_geofence_polygon_from_the_scene_triggers_return(start_sim, tmp_path
                     starts=[(10.0, 10.0)], params={"GF_ACTION": 3, "RTL_RETURN_ALT": 3.0})
     c = start_sim.client(sim.ports()[0])
     arm_and_takeoff_px4(c)
-    stream_for(c, 1.6 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 0, 0, -2.5))
-    assert set_px4_offboard(c).result == M.MAV_RESULT_ACCEPTED
+    enter_px4_offboard(c, lambda: send_position(c, 0, 0, -2.5), sim_s=1.6)
     # fly east, out of the 20 m scene (ENU x = 10 + y_ned)
     stream_for(c, 5.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 0, 15, -2.5))
     assert c.heartbeat_of(1).custom_mode == PX4_RTL
