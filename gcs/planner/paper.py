@@ -27,6 +27,7 @@ back-and-forth the paper criticises). Two rules prevent it here:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 from scipy.ndimage import maximum_filter, uniform_filter
@@ -272,7 +273,7 @@ class LookaheadPlanner:
         rows, cols = self.grid.square_slices(float(end[0]), float(end[1]),
                                              self.settings.sensor_side_m)
         here = belief.values[rows, cols] > floor
-        entered = self._route_in_band and self._route.index >= 1
+        entered = self._route_in_band and route.index >= 1
         if slab is not None and not entered:
             here &= (slab.lines[cols][None, :] if slab.split_x else slab.lines[rows][:, None])
         return bool(here.any())
@@ -318,8 +319,7 @@ class LookaheadPlanner:
         gap = p - np.asarray(near, dtype=np.float64)
         d = float(np.linalg.norm(gap))
         if d >= clear:
-            plan = hold_plan(now_s, state, self.settings)
-            return Plan(goal_xy_m=plan.goal_xy_m, trajectory=plan.trajectory, mode="wait")
+            return replace(hold_plan(now_s, state, self.settings), mode="wait")
         away = gap / d if d > 0 else np.array([1.0, 0.0])
         return self._plan(now_s, state, p + away * (clear - d), "wait", 0.0)
 
