@@ -89,14 +89,19 @@ class RunResult:
 
 
 def target_key_for(scene: Scene):
-    """Which target a detection is: the camera's label if it names one
-    (``vsim:target=K``), else the nearest known target within a cell, else its cell."""
-    grid, truth = scene.grid, np.asarray(scene.targets_xy_m)
+    """Which target a detection is: the camera's label if it names one of the scene's
+    targets (``vsim:target=K``, 0 <= K < their count), else the nearest known target
+    within a cell, else its cell. A label naming no target (out of range, not a number)
+    is not trusted: counted as a target, it would make a phantom one, and a mission
+    could report more targets found than there are."""
+    grid, truth = scene.grid, np.asarray(scene.targets_xy_m).reshape(-1, 2)
 
     def key(det: CameraDetection, xyz: tuple[float, float, float]) -> int:
         if det.label.startswith("vsim:target="):
             with contextlib.suppress(ValueError):
-                return int(det.label.split("=", 1)[1])
+                k = int(det.label.split("=", 1)[1])
+                if 0 <= k < len(truth):
+                    return k
         x, y = xyz[0], xyz[1]
         if len(truth):
             d = np.hypot(truth[:, 0] - x, truth[:, 1] - y)
