@@ -1,7 +1,7 @@
-"""Real-target find-all on fresh scene seeds: does a 3-seed ranking hold on 10 more?
+"""Real-target find-all on fresh scene seeds: does a 3-seed ranking hold on 40 more?
 
 Run: ``.venv/bin/python -m benchmarks.find_all_seeds [--scenes scene1,scene2,scene3,
-rough,adversarial] [--seeds 20:30] [--vehicles 1,3] [--planners lookahead,zigzag]
+rough,adversarial] [--seeds 20:60] [--vehicles 1,3] [--planners lookahead,zigzag]
 [--extra scene3:1:manjanna,...] [--jobs 2] [--out F]``
 
 The paper suite flies scene seeds 0..2, and a run's find-all depends on where its
@@ -75,6 +75,13 @@ def _mean_std(xs: np.ndarray, *, counted: bool = True) -> str:
     return f"{np.mean(ok):.0f}{spread}{count}"
 
 
+def _paired_difference(d: np.ndarray) -> str:
+    """Mean ± standard error of per-seed differences (— if fewer than two)."""
+    if len(d) < 2:
+        return "—"
+    return f"{np.mean(d):+.0f} ± {np.std(d, ddof=1) / np.sqrt(len(d)):.0f}"
+
+
 def case_of(missions_dir: Path, scene: str, vehicles: int, planner: str, seed: int) -> Case:
     """The suite's case for one (scene, fleet, planner, seed)."""
     return Case(table="single" if vehicles == 1 else "multi",
@@ -86,8 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.find_all_seeds")
     ap.add_argument("--scenes", default="scene1,scene2,scene3,rough,adversarial")
     ap.add_argument("--missions-dir", type=Path, default=ROOT / "missions")
-    ap.add_argument("--seeds", type=seed_span, default="20:30",
-                    help="seed indices first:stop (20:30)")
+    ap.add_argument("--seeds", type=seed_span, default="20:60",
+                    help="seed indices first:stop (20:60)")
     ap.add_argument("--vehicles", type=int_list, default="1,3")
     ap.add_argument("--planners", default=f"{OURS},zigzag", help=f"first must be {OURS}")
     ap.add_argument("--extra", default="", help="scene:vehicles:planner,... (one cell each)")
@@ -124,10 +131,12 @@ def main(argv: list[str] | None = None) -> int:
                 wins = f"{int(shorter.sum())}/{len(seeds)}"
             both = np.isfinite(ours) & np.isfinite(real)  # paired: the seeds both found all
             ratio = ours[both].mean() / real[both].mean() if both.any() else np.nan
+            diff = "" if p == OURS else _paired_difference(ours[both] - real[both])
             unit = "path m" if n == 1 else "time s"
             name = f"**{p}**" if p == OURS else p
             rows.append(f"| {s} | {n} | {unit} | {name} | {_mean_std(real)} | "
-                        f"{'' if p == OURS else f'{ratio:.2f} ({int(both.sum())})'} | {wins} | "
+                        f"{'' if p == OURS else f'{ratio:.2f} ({int(both.sum())})'} | {diff} | "
+                        f"{wins} | "
                         f"{_mean_std(expected, counted=False)} |")
     text = "\n".join([
         "# Real-target find-all on fresh scene seeds",
@@ -140,13 +149,15 @@ def main(argv: list[str] | None = None) -> int:
         "Find-all with the scene's real targets (one UAV: path; more: working time), mean "
         "± std over the seeds where every target was found [k/n]; `lookahead`'s mean over "
         "the other's on the (count of) seeds where both found every target (below 1: ours "
-        "is shorter); on how many seeds ours was shorter (a "
+        "is shorter); ours minus the other's on the same seeds, mean ± its standard error "
+        "(below 0: ours is shorter; more than two standard errors from 0 is unlikely to be "
+        "the luck of the target draws); on how many seeds ours was shorter (a "
         "seed where the other missed a target counts as ours); and the same runs' "
         "find-all expected over the truth's target draws, mean ± std over the seeds:",
         "",
-        "| scene | UAVs | measure | planner | real find-all | ours / this | ours shorter "
-        "on | expected find-all |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scene | UAVs | measure | planner | real find-all | ours / this | ours − this "
+        "| ours shorter on | expected find-all |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
     ])

@@ -1,5 +1,6 @@
 """CI-sized smoke runs of the benchmarks, so they do not rot. No timing assertions."""
 
+import numpy as np
 import pytest
 
 from benchmarks import planner_step
@@ -139,6 +140,17 @@ def test_find_all_seeds_benchmark_runs(tmp_path):
     text = out.read_text()
     assert "machine:" in text and "| tiny | 1 | path m | **lookahead** |" in text
     assert "| tiny | 1 | path m | zigzag |" in text and "| tiny | 1 | path m | spiral |" in text
+    assert "| ours − this |" in text
+    zigzag = next(r for r in text.splitlines() if r.startswith("| tiny | 1 | path m | zigzag |"))
+    assert " ± " in zigzag.split("|")[7]  # the paired difference over the 2 seeds
+
+
+def test_the_paired_difference_is_the_mean_and_its_standard_error():
+    from benchmarks.find_all_seeds import _paired_difference
+
+    # mean -20, sample sd 10, standard error 10 / sqrt(3) = 5.8
+    assert _paired_difference(np.array([-10.0, -20.0, -30.0])) == "-20 ± 6"
+    assert _paired_difference(np.array([5.0])) == "—"
 
 
 def test_find_all_seeds_names_a_bad_extra_cell():
