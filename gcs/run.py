@@ -94,7 +94,7 @@ def target_key_for(scene: Scene):
     within a cell, else its cell. A label naming no target (out of range, not a number)
     is not trusted: counted as a target, it would make a phantom one, and a mission
     could report more targets found than there are."""
-    grid, truth = scene.grid, np.asarray(scene.targets_xy_m).reshape(-1, 2)
+    grid, truth = scene.grid, np.asarray(scene.targets_xy_m)
 
     def key(det: CameraDetection, xyz: tuple[float, float, float]) -> int:
         if det.label.startswith("vsim:target="):
