@@ -53,7 +53,7 @@ services:
     <<: *gcs
     command: ["vehicle-sim", "--sysid", "1", "--connect", "udpout:agent-1:14541",
               "--profile", "px4", "--scene", "/scene/compose.npz",
-              "--home", "47.397742,8.545594,488.0", "--start", "20.0,2.5", "--fov", "90"]
+              "--home", "47.397742,8.545594,488.0", "--start", "20.0,2.5", "--fov", "19.67"]
     depends_on:
       scene: {condition: service_completed_successfully}
       agent-1: {condition: service_started}
@@ -61,7 +61,7 @@ services:
     <<: *gcs
     command: ["vehicle-sim", "--sysid", "2", "--connect", "udpout:agent-2:14542",
               "--profile", "px4", "--scene", "/scene/compose.npz",
-              "--home", "47.397742,8.545594,488.0", "--start", "60.0,2.5", "--fov", "90"]
+              "--home", "47.397742,8.545594,488.0", "--start", "60.0,2.5", "--fov", "19.67"]
     depends_on:
       scene: {condition: service_completed_successfully}
       agent-2: {condition: service_started}
@@ -69,7 +69,7 @@ services:
     <<: *gcs
     command: ["vehicle-sim", "--sysid", "3", "--connect", "udpout:agent-3:14543",
               "--profile", "px4", "--scene", "/scene/compose.npz",
-              "--home", "47.397742,8.545594,488.0", "--start", "100.0,2.5", "--fov", "90"]
+              "--home", "47.397742,8.545594,488.0", "--start", "100.0,2.5", "--fov", "19.67"]
     depends_on:
       scene: {condition: service_completed_successfully}
       agent-3: {condition: service_started}

@@ -1,9 +1,9 @@
 """One vehicle's agent: the Searcher driven by the vehicle's real telemetry over MAVLink.
 
-Flow: preflight (heartbeat, valid position, home and local origin, battery), then the
-adapter's mode/arm/takeoff to the search altitude, then position hold under the
-setpoint stream (PX4: OFFBOARD after > 1 s of stream), then the search, then RTL or
-land, and landed and disarmed.
+Flow: preflight (the autopilot's heartbeat, its streams requested, a valid position,
+home, battery), then the adapter's mode/arm/takeoff to the search altitude (metres above
+the home set at arming), then position hold under the setpoint stream (PX4: OFFBOARD
+after > 1 s of stream), then the search, then RTL or land, and landed and disarmed.
 
 The search loop runs at ``setpoint_hz`` on absolute deadlines. Each tick, as in
 ``gcs.sim``: peer messages are heard, the vehicle looks at its actual (reported)
@@ -32,9 +32,9 @@ import numpy as np
 from gcs.clock import Clock
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import AdapterError, Autopilot
-from gcs.link.camera import CameraDetection
 from gcs.link.codec import M
 from gcs.link.commands import CommandRejected
+from gcs.link.detections import Detection
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
@@ -43,7 +43,7 @@ from gcs.searcher import PeerState, Searcher
 from gcs.track import Track
 
 log = logging.getLogger("gcs.agent")
-TargetKey = Callable[[CameraDetection, tuple[float, float, float]], int]
+TargetKey = Callable[[Detection, tuple[float, float, float]], int]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,6 +64,14 @@ class AgentConfig:
     peers_elsewhere: bool = False
     #: after the link is lost mid-search, wait this long (mission s) for it to come back
     link_regain_s: float = 60.0
+    #: a vehicle found landed and disarmed after a link outage (its failsafe landed it)
+    #: or when a mission is resumed takes off again only if this is set
+    relaunch: bool = False
+    #: the return altitude set on the autopilot before takeoff (None: the autopilot's own)
+    rtl_alt_m: float | None = None
+    #: detections not matched to a known target that lie this close (m) to an earlier
+    #: one are the same object (a detector re-reports what it tracks)
+    same_object_m: float = 1.5
 
     def __post_init__(self) -> None:
         if not self.setpoint_hz >= 10.0:
@@ -93,7 +101,8 @@ class OwnDetection:
     y_m: float
     lat_deg: float
     lon_deg: float
-    label: str
+    #: the MAVLink component that reported it (the detector)
+    component: int
 
 
 @dataclass
@@ -154,6 +163,8 @@ class Agent:
         self._peer_offset: dict[int, float] = {}
         self._offset_outliers: dict[int, list[float]] = {}  # ages off the offset, in a row
         self._plan_task: asyncio.Future | None = None
+        #: scene x, y of every object the team found, by key (own and heard)
+        self.found_xy: dict[int, tuple[float, float]] = {}
         self._deferred_looks: list[np.ndarray] = []
         self._out_of_control_t: float | None = None
         self.envelope = envelope
@@ -163,8 +174,10 @@ class Agent:
         self.coverage = coverage
         #: a resumed mission (gcs.resume): re-enter the flight where the vehicle is
         self.resuming = False
-        #: called with (agent, detection, camera report) for every new detection
-        self.on_detection: Callable[[Agent, OwnDetection, CameraDetection], None] | None = None
+        #: the vehicle took off in this mission (a takeoff after a landing is a relaunch)
+        self.has_flown = False
+        #: called with (agent, detection, detector report) for every new detection
+        self.on_detection: Callable[[Agent, OwnDetection, Detection], None] | None = None
 
     # ----- the whole flight --------------------------------------------------------
     async def run(self, start: asyncio.Event, abort: asyncio.Event) -> AgentRecord:
@@ -179,9 +192,11 @@ class Agent:
                 stream = await self._reenter()
             else:
                 s = await self.ap.preflight()
-                self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
+                self.frame = self._frame(s)
                 rec.phase = "takeoff"
+                self.has_flown = True
                 await self.ap.takeoff(self.cfg.search_alt_m)
+                self.frame = self._frame(self.ap.state)  # home is set again at arming
                 self._hold_here()
                 stream = asyncio.ensure_future(self._stream())
                 await self.ap.start_offboard()
@@ -260,29 +275,37 @@ class Agent:
         return regained.done() and not regained.cancelled() and regained.exception() is None
 
     async def _reenter(self) -> asyncio.Task:
-        """A resumed ground service takes the vehicle back where it is. Airborne (PX4
-        holds once our setpoints stop; ArduPilot holds its last position target): hold
-        setpoints here, at the search altitude, then take control again. Landed and
-        disarmed (say RTL completed): take off again, unless the battery is below the
-        mission's minimum (:class:`StayedHome`). Returns the hold stream."""
+        """Take the vehicle back where it is (a resumed ground service, or the link back
+        after an outage). Airborne (ArduPilot holds its last position target; PX4 flies
+        the RTL its offboard-loss failsafe chose): hold setpoints here, at the search
+        altitude, then take control again. Landed and disarmed: a vehicle that has flown
+        in this mission (a failsafe landed it, or RTL completed) stays landed
+        (:class:`StayedHome`) unless ``relaunch`` is set; one that never took off (the
+        ground died in preflight) takes off as it would have. Neither takes off with a
+        battery below the mission's minimum. Returns the hold stream."""
         link, cfg, wait_s = self.ap.link, self.cfg, self.ap.timeout_s
-        await link.wait_for("heartbeat", lambda s: s.heartbeat_t_s is not None, wait_s)
+        await self.ap.connect()  # the streams again: the vehicle may have rebooted
         await link.wait_for("valid position", lambda s: s.position_valid, wait_s)
-        await link.wait_for("home position and local origin",
-                            lambda s: s.home_wgs84 is not None and s.origin_wgs84 is not None,
-                            wait_s)
+        await self.ap.wait_home(wait_s)
         s = await link.wait_for("battery and landed state",
-                                lambda s: s.battery_fraction is not None
+                                lambda s: s.sys_status_t_s is not None
                                 and s.landed_state != M.MAV_LANDED_STATE_UNDEFINED, wait_s)
-        self.frame = LocalFrame.from_wgs84_origin(self.geo, *s.origin_wgs84)
+        self.frame = self._frame(s)
         if s.on_ground:
             if s.armed:
                 s = await self.ap.wait_landed_disarmed(cfg.land_timeout_s)
-            if s.battery_fraction < self.ap.min_battery:
-                raise StayedHome(f"stayed home: landed with battery {s.battery_fraction:.0%}, "
+            if self.has_flown and not cfg.relaunch:
+                raise StayedHome("found landed and disarmed; it stays landed: a relaunch "
+                                 "needs run.relaunch_after_failsafe = true in the mission "
+                                 "(or gcs run --resume DIR --relaunch)")
+            frac = s.battery_fraction
+            if frac is not None and frac < self.ap.min_battery:
+                raise StayedHome(f"stayed home: landed with battery {frac:.0%}, "
                                  f"below the mission's minimum {self.ap.min_battery:.0%}")
             self.record.phase = "takeoff"
+            self.has_flown = True
             await self.ap.takeoff(cfg.search_alt_m)
+            self.frame = self._frame(self.ap.state)
         self._hold_here()
         stream = asyncio.ensure_future(self._stream())
         await self.ap.resume_control()
@@ -332,13 +355,17 @@ class Agent:
             next_t += period
             await self.clock.sleep_until(next_t)
 
+    def _frame(self, s) -> LocalFrame:
+        """The vehicle's local frame in the scene, placed by its home (HOME_POSITION)."""
+        return LocalFrame.from_home(self.geo, s.home_wgs84, s.home_local_m)
+
     def _own_m(self) -> np.ndarray | None:
         """Where the vehicle is: scene x, y and altitude above home (None: not known)."""
         pos = self.ap.state.pos_ned_m
         if pos is None:
             return None
-        e, n, _ = self.frame.ned_to_scene(*pos)
-        return np.array([e, n, -pos[2]])
+        e, n, u = self.frame.ned_to_scene(*pos)
+        return np.array([e, n, u - self.frame.home_u_m])
 
     def _send(self, sp: Setpoint, t: float | None = None) -> Checked:
         """The one way out for setpoints (scene frame): through the safety envelope, then
@@ -359,7 +386,7 @@ class Agent:
             f = self.frame
             p, v, a = out.p_m, out.v_mps, out.a_mps2
             self.ap.send_setpoint(f.scene_to_ned(float(p[0]), float(p[1]),
-                                                 f.origin_u_m + float(p[2])),
+                                                 f.home_u_m + float(p[2])),
                                   enu_to_ned(*map(float, v)), enu_to_ned(*map(float, a)))
         return checked
 
@@ -515,6 +542,7 @@ class Agent:
                 continue
             if isinstance(msg, TargetReport):
                 rec.team_found.add(msg.key)
+                self.found_xy.setdefault(msg.key, (msg.x_m, msg.y_m))
                 self._heard_found(msg.key, msg.t_s, msg.vehicle)
             elif isinstance(msg, PeerState):
                 self.searcher.hear(msg)
@@ -571,6 +599,17 @@ class Agent:
             return replace(msg, t_s=msg.t_s + off, found=found)
         return replace(msg, t_s=msg.t_s + off)
 
+    def _same_object(self, key: int, x: float, y: float) -> int:
+        """An unmatched detection (a cell key, < 0) close to an object already found is
+        that object; anything else keeps its key."""
+        if key >= 0:
+            return key
+        r = self.cfg.same_object_m
+        for k, (fx, fy) in self.found_xy.items():
+            if k < 0 and abs(fx - x) <= r and abs(fy - y) <= r:
+                return k
+        return key
+
     def _heard_found(self, key: int, t_s: float, vehicle: int) -> None:
         if vehicle == self.cfg.vehicle_id:
             return
@@ -583,17 +622,19 @@ class Agent:
         rec = self.record
         while not q.empty():
             det = q.get_nowait()
-            x, y, z = self.frame.wgs84_to_scene(det.lat_deg, det.lon_deg, det.alt_amsl_m)
-            key = self.target_key(det, (x, y, z))
+            alt = det.alt_amsl_m if det.alt_amsl_m is not None else self.geo.alt_m
+            x, y, z = self.frame.wgs84_to_scene(det.lat_deg, det.lon_deg, alt)
+            key = self._same_object(self.target_key(det, (x, y, z)), x, y)
             if key in rec.team_found:
                 rec.duplicates_dropped += 1
                 continue
             rec.team_found.add(key)
+            self.found_xy[key] = (x, y)
             if self.coverage is not None:
                 self.coverage.record_found(key, t)
             rec.detections.append(OwnDetection(key=key, t_s=t, path_length_m=rec.path_m, x_m=x,
                                                y_m=y, lat_deg=det.lat_deg, lon_deg=det.lon_deg,
-                                               label=det.label))
+                                               component=det.component))
             if self.on_detection is not None:  # the journal: durable before it is told on
                 self.on_detection(self, rec.detections[-1], det)
             self.bus.publish(TargetReport(vehicle=self.cfg.vehicle_id, key=key, t_s=t, x_m=x,

@@ -85,21 +85,28 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("mission", type=Path, nargs="?", help="mission file (TOML)")
     r.add_argument("--sim", action="store_true", help="start one vehicle-sim per vehicle")
     r.add_argument("--speedup", type=float, default=None,
-                   help="with --sim: simulated seconds per wall second (default 1)")
+                   help="the vehicles' seconds per wall second (default 1): vehicle-sim's "
+                        "with --sim, else the speed-up the SITL vehicles were started with")
     r.add_argument("--out", type=Path, help="report folder (default out/<mission name>)")
     r.add_argument("--resume", type=Path, metavar="DIR",
                    help="restart a killed mission from DIR/journal.jsonl (no MISSION; --sim "
                         "and --speedup come from the journal)")
+    r.add_argument("--relaunch", action="store_true",
+                   help="with --resume: take off again vehicles found landed (the mission's "
+                        "run.relaunch_after_failsafe otherwise decides)")
     r.set_defaults(func=cmd_run)
     g = sub.add_parser("agent", help="fly one vehicle of a mission (no peers)")
     g.add_argument("--mission", type=Path, help="mission file (TOML)")
     g.add_argument("--vehicle", type=int, help="the vehicle's id")
     g.add_argument("--sim", action="store_true", help="start a vehicle-sim for it")
-    g.add_argument("--speedup", type=float, default=None, help="with --sim: speedup")
+    g.add_argument("--speedup", type=float, default=None,
+                   help="the vehicle's seconds per wall second (default 1)")
     g.add_argument("--out", type=Path, help="report folder (default out/<mission>-<id>)")
     g.add_argument("--resume", type=Path, metavar="DIR",
                    help="restart a killed agent from DIR/journal.jsonl (no --mission or "
                         "--vehicle: the journal names them)")
+    g.add_argument("--relaunch", action="store_true",
+                   help="with --resume: take off again a vehicle found landed")
     g.set_defaults(func=cmd_agent)
     m = sub.add_parser("monitor", help="follow a running mission over Zenoh (listen only)")
     m.add_argument("mission", type=Path, help="mission file (TOML)")

@@ -70,19 +70,31 @@ def ned_to_enu(x: float, y: float, z: float) -> Triple:
 
 @dataclass(frozen=True, kw_only=True)
 class LocalFrame:
-    """One vehicle's MAVLink local NED frame: its origin, placed in the scene's ENU frame."""
+    """One vehicle's MAVLink local NED frame: its origin placed in the scene's ENU frame,
+    and the altitude of the vehicle's home (``home_u_m``, scene up), which altitudes
+    above home are measured from. The EKF origin and home differ: the origin is where
+    the estimator first had GPS, home where the vehicle armed."""
 
     geo: GeoOrigin
     origin_e_m: float
     origin_n_m: float
     origin_u_m: float = 0.0
+    home_u_m: float = 0.0
 
     @classmethod
     def from_wgs84_origin(cls, geo: GeoOrigin, lat_deg: float, lon_deg: float,
                           alt_m: float) -> LocalFrame:
-        """The frame whose NED origin is at this WGS84 point (GPS_GLOBAL_ORIGIN)."""
+        """The frame whose NED origin is at this WGS84 point, home at the origin."""
         e, n, u = geo.wgs84_to_enu(lat_deg, lon_deg, alt_m)
-        return cls(geo=geo, origin_e_m=e, origin_n_m=n, origin_u_m=u)
+        return cls(geo=geo, origin_e_m=e, origin_n_m=n, origin_u_m=u, home_u_m=u)
+
+    @classmethod
+    def from_home(cls, geo: GeoOrigin, home_wgs84: Triple, home_ned_m: Triple) -> LocalFrame:
+        """The frame placed by home: its WGS84 position (HOME_POSITION) and its position
+        in the local NED frame (HOME_POSITION's x, y, z)."""
+        e, n, u = geo.wgs84_to_enu(*home_wgs84)
+        x, y, z = home_ned_m
+        return cls(geo=geo, origin_e_m=e - y, origin_n_m=n - x, origin_u_m=u + z, home_u_m=u)
 
     def ned_to_scene(self, x: float, y: float, z: float) -> Triple:
         e, n, u = ned_to_enu(x, y, z)

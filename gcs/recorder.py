@@ -5,7 +5,7 @@
   bound port, the vehicle-sim PIDs under ``--sim``.
 - ``search`` (synced): the common search start, clock time ``t0_clock_s``.
 - ``detection`` (synced before anyone is told): vehicle, target key, search time
-  ``t_s``, scene x/y, WGS84, the vehicle's path length, the camera's image index.
+  ``t_s``, scene x/y, WGS84, the vehicle's path length, the detector's component.
 - ``snapshot`` (synced), every ``[run] snapshot_period_s`` of mission time during the
   search and at every detection: each vehicle's belief values and looked-at cells
   (exact float64/bool arrays, zlib and base64) and the team's found set.
@@ -66,11 +66,11 @@ class JournalRecorder:
         self.t0_clock_s = t0_clock_s
         self.append({"kind": "search", "t0_clock_s": t0_clock_s}, sync=True)
 
-    def detection(self, agent, d, camera) -> None:
+    def detection(self, agent, d, report) -> None:
         self.append({"kind": "detection", "vehicle": agent.cfg.vehicle_id, "target": d.key,
                      "t_s": d.t_s, "x_m": d.x_m, "y_m": d.y_m, "lat_deg": d.lat_deg,
-                     "lon_deg": d.lon_deg, "label": d.label, "path_length_m": d.path_length_m,
-                     "camera_index": camera.index}, sync=True)
+                     "lon_deg": d.lon_deg, "component": d.component,
+                     "path_length_m": d.path_length_m}, sync=True)
         self.snapshot("detection")
 
     def command(self, vid: int, command: int, params: list[float], component: int) -> None:

@@ -8,7 +8,7 @@ vehicle-sim processes keep sending there), their PIDs, the search start, every
 detection, the last belief snapshot and the path samples. :func:`restore_agent` puts
 them into a new agent before it flies: belief (exactly the snapshot), found targets
 and detections (every one journaled, even after the snapshot, with its original time),
-the camera images already handled, path samples and length.
+the objects already detected, path samples and length.
 
 The simulators of a resumed ``--sim`` mission are not children of the resumed process:
 they are checked (``/proc``: alive, a ``vehicle_sim`` of that sysid, so a reused PID
@@ -55,6 +55,9 @@ class ResumePlan:
     states: dict[int, list[dict[str, Any]]] = field(default_factory=dict)
     #: clock times of earlier resumes (this one is journaled when it starts)
     resumes_clock_s: list[float] = field(default_factory=list)
+    #: vehicles the journal shows armed, airborne or sent a takeoff: taking one of them
+    #: off again is a relaunch (run.relaunch_after_failsafe, or --relaunch)
+    launched: set[int] = field(default_factory=set)
 
     @property
     def journal_path(self) -> Path:
@@ -96,6 +99,10 @@ def load_resume(out_dir: Path, warn: Callable[[str], None] = lambda _: None) -> 
             plan.detections.setdefault(int(r["vehicle"]), []).append(r)
         elif r["kind"] == "state":
             plan.states.setdefault(int(r["vehicle"]), []).append(r)
+            if r.get("armed") or r.get("landed") is False:
+                plan.launched.add(int(r["vehicle"]))
+        elif r["kind"] == "command" and r.get("name") == "MAV_CMD_NAV_TAKEOFF":
+            plan.launched.add(int(r["vehicle"]))
         elif r["kind"] == "snapshot" and (plan.snapshot is None
                                           or r["clock_s"] >= plan.snapshot["clock_s"]):
             plan.snapshot = r
@@ -120,6 +127,7 @@ def restore_agent(agent, link, plan: ResumePlan) -> None:
     from gcs.agent import OwnDetection
 
     vid, rec = agent.cfg.vehicle_id, agent.record
+    agent.has_flown = vid in plan.launched
     snap = plan.snapshot
     if snap is not None and str(vid) in snap["vehicles"]:
         v = snap["vehicles"][str(vid)]
@@ -128,10 +136,8 @@ def restore_agent(agent, link, plan: ResumePlan) -> None:
         rec.detections.append(OwnDetection(
             key=int(d["target"]), t_s=float(d["t_s"]), path_length_m=float(d["path_length_m"]),
             x_m=float(d["x_m"]), y_m=float(d["y_m"]), lat_deg=float(d["lat_deg"]),
-            lon_deg=float(d["lon_deg"]), label=str(d["label"])))
-        link.camera.seen.add(int(d["camera_index"]))
-    if link.camera.seen:
-        link.camera.count = max(link.camera.seen) + 1
+            lon_deg=float(d["lon_deg"]), component=int(d["component"])))
+        agent.found_xy[int(d["target"])] = (float(d["x_m"]), float(d["y_m"]))
     rec.team_found.update(int(d["target"]) for ds in plan.detections.values() for d in ds)
     ours = {v.id for v in plan.mission.vehicles}
     for key, t_s, by in (snap or {}).get("found", []):

@@ -42,9 +42,10 @@ from gcs.clock import (
 from gcs.geo import GeoOrigin
 from gcs.journal import JOURNAL_NAME, JournalWriter
 from gcs.link.adapters import make_adapter
-from gcs.link.camera import CameraDetection
 from gcs.link.connection import MavConnection
+from gcs.link.detections import Detection
 from gcs.link.signing import LinkSigner, SigningKeyError, TimestampStore, load_key
+from gcs.link.timecheck import ClockRatio
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import parse_udp
 from gcs.link.vehicle import VehicleLink
@@ -86,22 +87,17 @@ class RunResult:
     #: clock times at which the mission was resumed from its journal (gcs.resume)
     resumed_clock_s: list[float] = field(default_factory=list)
     search_start_clock_s: float | None = None
+    #: each vehicle's clock against the mission clock (gcs.link.timecheck)
+    vehicle_clocks: dict[int, ClockRatio] = field(default_factory=dict)
 
 
 def target_key_for(scene: Scene):
-    """Which target a detection is: the camera's label if it names one of the scene's
-    targets (``vsim:target=K``, 0 <= K < their count), else the nearest known target
-    within a cell, else its cell. A label naming no target (out of range, not a number)
-    is not trusted: counted as a target, it would make a phantom one, and a mission
-    could report more targets found than there are."""
+    """Which target a detection is: the nearest of the scene's known targets within 1.5
+    cells (a simulated mission knows them), else its cell (a negative key). A detection
+    can therefore never add a target the scene does not have."""
     grid, truth = scene.grid, np.asarray(scene.targets_xy_m)
 
-    def key(det: CameraDetection, xyz: tuple[float, float, float]) -> int:
-        if det.label.startswith("vsim:target="):
-            with contextlib.suppress(ValueError):
-                k = int(det.label.split("=", 1)[1])
-                if 0 <= k < len(truth):
-                    return k
+    def key(det: Detection, xyz: tuple[float, float, float]) -> int:
         x, y = xyz[0], xyz[1]
         if len(truth):
             d = np.hypot(truth[:, 0] - x, truth[:, 1] - y)
@@ -168,7 +164,7 @@ def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: floa
            "--profile", profile, "--scene", str(scene_path), "--home", f"{lat},{lon},{alt}",
            "--speedup", repr(float(speedup)), "--start",
            f"{v.start_xy_m[0]!r},{v.start_xy_m[1]!r}",
-           "--fov", repr(mission.run.camera_fov_deg)]
+           "--fov", repr(mission.run.sim_fov_deg(mission.search.sensor_side_m))]
     for start, duration in v.sim_link_outages:
         cmd += ["--link-outage", f"{start!r}:{duration!r}"]
     for name, value in v.sim_params.items():
@@ -198,13 +194,16 @@ class MissionRunner:
     def __init__(self, mission: Mission, scene: Scene, *, out_dir: Path, sim: bool,
                  speedup: float = 1.0, clock: Clock | None = None, progress=None,
                  gcs_sysid: int = 255, fleet_mission: Mission | None = None,
-                 resume: ResumePlan | None = None) -> None:
+                 resume: ResumePlan | None = None, relaunch: bool = False) -> None:
         self.mission, self.scene, self.out_dir = mission, scene, out_dir
         #: the whole mission when this runner flies only some of its vehicles (gcs agent)
         self.fleet_mission = fleet_mission
         self.sim, self.speedup = sim, speedup
         #: a mission taken over from its journal (gcs run --resume): its clock continues
         self.resume = resume
+        #: the operator asked (gcs run --resume --relaunch) that vehicles found landed
+        #: take off again, whatever the mission's run.relaunch_after_failsafe says
+        self.relaunch = relaunch
         origin = resume.origin_unix_s if resume is not None else None
         self.clock = clock or (ScaledClock(speedup, origin) if speedup != 1
                                else WallClock(origin))
@@ -289,7 +288,8 @@ class MissionRunner:
         geo = GeoOrigin(lat_deg=m.origin[0], lon_deg=m.origin[1], alt_m=m.origin[2])
         key = target_key_for(scene)
         n_targets = len(scene.targets_xy_m) or None
-        alt = m.run.search_alt_m(m.search.sensor_side_m)
+        alt = m.run.search_alt_m
+        fleet_ids = sorted(v.id for v in (self.fleet_mission or m).vehicles)
         for v in m.vehicles:
             text = grounds[v.id]
             shared = v.connection is not None and text in result.connections
@@ -310,8 +310,13 @@ class MissionRunner:
             cfg = AgentConfig(vehicle_id=v.id, search_alt_m=alt, time_budget_s=m.time_budget_s,
                               n_targets=n_targets, setpoint_hz=m.run.setpoint_hz,
                               belief_epsilon=m.run.belief_epsilon, end_action=m.run.end_action,
-                              peers_elsewhere=self._peers_elsewhere())
-            adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery)
+                              peers_elsewhere=self._peers_elsewhere(),
+                              relaunch=m.run.relaunch_after_failsafe or self.relaunch,
+                              same_object_m=1.5 * scene.grid.cell_m,
+                              rtl_alt_m=m.run.rtl_alt_for(fleet_ids.index(v.id)))
+            adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery,
+                                   ready_timeout_s=m.run.preflight_timeout_s,
+                                   arm_timeout_s=m.run.arm_timeout_s)
             searcher = make_searcher(m, scene, v.id, self.fleet_mission)
             coverage = None if m.network is None else CoverageSync(
                 vehicle_id=v.id, base=searcher.belief.values,
@@ -402,12 +407,21 @@ class MissionRunner:
                 self.progress.close()
 
     async def _watch(self, result: RunResult) -> None:
-        """Progress every 0.5 s of mission time; a simulator that died is reported."""
+        """Progress every 0.5 s of mission time; a simulator that died is reported, and
+        so is a vehicle whose clock does not run at the mission clock's pace."""
         next_t = self.clock.now()
         while True:
             for vid, p in self.procs.items():
                 if p.poll() is not None and result.sim_exit_codes.get(vid) is None:
                     result.sim_exit_codes[vid] = p.returncode
+            for vid, link in result.links.items():
+                boot = link.state.boot_s
+                if boot is not None:
+                    check = result.vehicle_clocks.setdefault(vid, ClockRatio())
+                    warning = check.update(self.clock.now(), boot)
+                    if warning is not None:
+                        print(f"gcs: warning: vehicle {vid}: {warning} (now {self.speedup:g})",
+                              file=sys.stderr, flush=True)
             if self.progress is not None:
                 self.progress.update(self, result)
             next_t += 0.5

@@ -20,8 +20,9 @@ def _check(args: argparse.Namespace) -> None:
         args.speedup = 1.0
     if not 0 < args.speedup <= 100:
         raise RunUsageError(f"--speedup: expected a number in (0, 100], got {args.speedup:g}")
-    if args.speedup != 1 and not args.sim:
-        raise RunUsageError("--speedup: only with --sim (real vehicles fly in real time)")
+    if getattr(args, "relaunch", False) and args.resume is None:
+        raise RunUsageError("--relaunch: only with --resume DIR (for a new mission, set "
+                            "run.relaunch_after_failsafe in the mission file)")
 
 
 def _fly(mission, scene, args, out: Path, fleet_mission=None, resume=None) -> int:
@@ -36,7 +37,8 @@ def _fly(mission, scene, args, out: Path, fleet_mission=None, resume=None) -> in
                 raise MissionFileError(mission.path, f"vehicles[{k}].connection",
                                        "--sim needs a UDP connection (udpin: or udpout:)")
     runner = MissionRunner(mission, scene, out_dir=out, sim=args.sim, speedup=args.speedup,
-                           progress=LiveStatus(), fleet_mission=fleet_mission, resume=resume)
+                           progress=LiveStatus(), fleet_mission=fleet_mission, resume=resume,
+                           relaunch=getattr(args, "relaunch", False))
     result = asyncio.run(runner.run())
     summary = write_report(result)
     print(summary)

@@ -345,6 +345,19 @@ CASES = [
     C("min-battery-nan", "gcs", simulate(("[[vehicles]]", "[run]\nmin_battery = nan\n\n"
                                           "[[vehicles]]")),
       "m.toml", "run.min_battery", "expected a charge fraction in [0, 1], got nan"),
+    C("search-alt-below-floor", "gcs", simulate(("[[vehicles]]", "[run]\nsearch_alt_m = 2.6\n\n"
+                                                 "[[vehicles]]")),
+      "m.toml", "run.search_alt_m", "expected a number of metres above home from 5 to 120, "
+      "got 2.6"),
+    C("camera-fov-retired", "gcs", simulate(("[[vehicles]]", "[run]\ncamera_fov_deg = 90\n\n"
+                                             "[[vehicles]]")),
+      "m.toml", "run.camera_fov_deg", "no longer read: the search altitude is run.search_alt_m"),
+    C("relaunch-not-bool", "gcs", simulate(("[[vehicles]]", "[run]\nrelaunch_after_failsafe = 1"
+                                            "\n\n[[vehicles]]")),
+      "m.toml", "run.relaunch_after_failsafe", "expected true or false, got 1"),
+    C("rtl-step-too-big", "gcs", simulate(("[[vehicles]]", "[run]\nrtl_alt_step_m = 50\n\n"
+                                           "[[vehicles]]")),
+      "m.toml", "run.rtl_alt_step_m", "expected a number of metres from 0 to 20, got 50"),
     C("drop-probability-above-1", "gcs",
       simulate(("[[vehicles]]", "[network]\ndrop_probability = 1.5\n\n[[vehicles]]")),
       "m.toml", "network.drop_probability", "expected a number from 0 to 1, got 1.5"),

@@ -130,7 +130,9 @@ def test_services_agree_with_the_mission():
         assert _arg(sim, "--connect") == f"udpout:agent-{v.id}:{port}"
         assert _arg(sim, "--start") == f"{v.start_xy_m[0]!r},{v.start_xy_m[1]!r}"
         assert _arg(sim, "--home") == origin
-        assert float(_arg(sim, "--fov")) == mission.run.camera_fov_deg
+        # the field of view that gives the footprint search.sensor_side_m at run.search_alt_m
+        fov = mission.run.sim_fov_deg(mission.search.sensor_side_m)
+        assert abs(float(_arg(sim, "--fov")) - fov) < 0.01
         assert _arg(sim, "--scene") == _arg(services["scene"]["command"], "--output")
 
 

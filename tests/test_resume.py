@@ -136,9 +136,17 @@ def test_a_sigkilled_ground_service_is_resumed_and_the_mission_completes(tmp_pat
     # tell a restored belief from an ignored one.
 
 
-def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
-    """The ground died before the search (no ``search`` record) and its vehicle is on the
-    ground, disarmed: the resumed agent arms it, takes off and flies the whole search."""
+@pytest.mark.parametrize("flown, flags, takes_off", [
+    (False, (), True),  # the ground died in preflight: this is the first launch
+    (True, (), False),  # it flew and landed (a failsafe, RTL): no relaunch unasked
+    (True, ("--relaunch",), True),  # the operator asks for the relaunch
+], ids=["never-flown", "flown-stays-landed", "flown-relaunch"])
+def test_a_vehicle_found_landed_and_disarmed_takes_off_only_if_it_never_flew_or_is_told(
+        tmp_path, flown, flags, takes_off):
+    """The ground died and its vehicle is on the ground, disarmed. A vehicle the journal
+    never saw armed or airborne is launched, as it would have been. One that flew in this
+    mission landed by itself (a failsafe, or its RTL): it stays down unless the mission
+    says run.relaunch_after_failsafe or the operator resumes with --relaunch."""
     import hashlib
     import socket
 
@@ -166,10 +174,16 @@ def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
                   "vehicles": [1], "fleet": [1, 2],
                   "connections": {"1": f"udpin:127.0.0.1:{port}"},
                   "sim_pids": {"1": sim.pid}, "snapshot_period_s": 10.0}, sync=True)
+        if flown:
+            w.append({"kind": "state", "clock_s": 30.0, "vehicle": 1, "phase": "search",
+                      "mode": "OFFBOARD", "custom_mode": 6 << 16, "armed": True,
+                      "landed": False, "battery": 0.8, "pos_ned_m": [0.0, 0.0, -15.0],
+                      "path_m": 0.0, "error": None, "end_reason": None, "samples": [],
+                      "wgs84": []}, sync=True)
         w.close()
         resumed = subprocess.run([sys.executable, "-m", "gcs.cli", "run", "--resume",
-                                  str(out)], capture_output=True, text=True, timeout=300,
-                                 env=child_env(), cwd=ROOT)
+                                  str(out), *flags], capture_output=True, text=True,
+                                 timeout=300, env=child_env(), cwd=ROOT)
         assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
         sim.wait(timeout=10)  # the resumed ground stopped it by PID
     finally:
@@ -177,12 +191,19 @@ def test_a_vehicle_found_landed_and_disarmed_is_taken_off_again(tmp_path):
             sim.kill()
     r = json.loads((out / "report.json").read_text())
     (run,) = r["vehicle_runs"]
-    assert run["error"] is None and run["phase"] == "done", run
+    assert run["error"] is None, run
     assert run["landed_at_end"] and not run["armed_at_end"]
-    assert r["targets_found"] == r["targets_total"] == 3
     commands = [x["name"] for x in read_journal(out / "journal.jsonl").records
                 if x["kind"] == "command"]
-    assert "MAV_CMD_COMPONENT_ARM_DISARM" in commands and "MAV_CMD_NAV_TAKEOFF" in commands
+    if takes_off:
+        assert run["phase"] == "done"
+        assert r["targets_found"] == r["targets_total"] == 3
+        assert "MAV_CMD_COMPONENT_ARM_DISARM" in commands and "MAV_CMD_NAV_TAKEOFF" in commands
+    else:
+        assert "stays landed" in run["end_reason"] and "--relaunch" in run["end_reason"]
+        assert r["targets_found"] == 0
+        assert "MAV_CMD_COMPONENT_ARM_DISARM" not in commands
+        assert "MAV_CMD_NAV_TAKEOFF" not in commands
 
 
 def test_a_sigkilled_agent_is_resumed_and_rejoins_its_peer(tmp_path):

@@ -37,6 +37,7 @@ class _Agent:
         self.cfg = SimpleNamespace(vehicle_id=vid)
         self.searcher = SimpleNamespace(belief=belief)
         self.record = _Rec()
+        self.found_xy = {}
 
 
 def test_a_belief_snapshot_restores_exactly_with_the_found_set(tmp_path):
@@ -73,10 +74,7 @@ def test_a_belief_snapshot_restores_exactly_with_the_found_set(tmp_path):
 
 
 class _Link:
-    def __init__(self):
-        from gcs.link.camera import CameraTracker
-
-        self.camera = CameraTracker(1)
+    """What restore_agent may touch of a link: nothing of its own."""
 
 
 class _Mission:
@@ -92,8 +90,8 @@ def test_detections_after_the_snapshot_are_restored_with_their_times(tmp_path):
     grid = Grid(rows=10, cols=10, cell_m=1.0)
     fresh = _Agent(2, Belief(grid, np.ones(grid.shape)))
     det = {"kind": "detection", "vehicle": 2, "target": 5, "t_s": 41.5, "x_m": 3.0,
-           "y_m": 4.0, "lat_deg": 47.0, "lon_deg": 8.0, "label": "vsim:target=5",
-           "path_length_m": 80.0, "camera_index": 3}
+           "y_m": 4.0, "lat_deg": 47.0, "lon_deg": 8.0, "component": 100,
+           "path_length_m": 80.0}
     plan = ResumePlan(out_dir=tmp_path, read=None, mission=_Mission([1, 2]),
                       fleet_mission=None, scene=None, speedup=1.0, sim=False,
                       origin_unix_s=0.0, t0_clock_s=0.0, connections={}, sim_pids={},
@@ -102,8 +100,9 @@ def test_detections_after_the_snapshot_are_restored_with_their_times(tmp_path):
     restore_agent(fresh, link, plan)
     (d,) = fresh.record.detections
     assert (d.key, d.t_s, d.path_length_m) == (5, 41.5, 80.0)
-    assert fresh.record.team_found == {5, 6}
-    assert link.camera.seen == {3} and link.camera.missing() == [0, 1, 2]
+    assert fresh.record.team_found == {5, 6} and d.component == 100
+    # a detector re-reports what it tracks: a report near a restored object is that object
+    assert fresh.found_xy == {5: (3.0, 4.0)}
 
 
 # ----- the CLI refuses what it cannot resume, in one line ---------------------------------

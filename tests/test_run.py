@@ -196,7 +196,8 @@ def test_a_vehicle_that_refuses_to_arm_is_reported_and_the_others_fly(tmp_path):
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     r = json.loads((out / "report.json").read_text())
     v1, v2 = sorted(r["vehicle_runs"], key=lambda v: v["id"])
-    assert v2["phase"] == "failed" and "COMPONENT_ARM_DISARM rejected: DENIED" in v2["error"]
+    assert v2["phase"] == "failed" and "not ready to arm within" in v2["error"]
+    assert "DENIED" in v2["error"] and v2["arm_refusals"] >= 2  # tried again, then given up
     assert "VSIM_ARM_DENY" in v2["error"] and "takeoff" in v2["error"]
     assert not v2["armed_at_end"]
     assert v1["error"] is None and v1["phase"] == "done"
@@ -219,17 +220,17 @@ def mavsdk_demo(tmp_path_factory):
 
 
 def tlog_summary(tlog: Path, sysid: int) -> dict:
-    """Who sent the setpoints, and which camera detection indices arrived."""
+    """Who sent the setpoints, and how many detection reports (ACTIVE tracking) arrived."""
     m = mavutil.mavlink_connection(str(tlog))
-    setpoint_sources, indices, captured = set(), set(), 0
+    setpoint_sources, reports = set(), 0
     while (msg := m.recv_match()) is not None:
         kind = msg.get_type()
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
             setpoint_sources.add(msg.get_srcSystem())
-        elif kind == "CAMERA_IMAGE_CAPTURED" and msg.get_srcSystem() == sysid:
-            captured += 1
-            indices.add(msg.image_index)
-    return {"setpoint_sources": setpoint_sources, "indices": indices, "captured": captured}
+        elif kind == "CAMERA_TRACKING_GEO_STATUS" and msg.get_srcSystem() == sysid \
+                and msg.tracking_status & 1:
+            reports += 1
+    return {"setpoint_sources": setpoint_sources, "reports": reports}
 
 
 def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
@@ -257,9 +258,9 @@ def test_demo_flies_with_a_vehicle_on_the_mavsdk_adapter(mavsdk_demo):
     edges = np.arange(t[0], t[-1] - 1.0, 1.0)
     counts = np.searchsorted(t, edges + 1.0) - np.searchsorted(t, edges)
     assert len(t) > 1000 and counts.min() >= 10
-    # no detection lost: every camera index below the count arrived and was kept
-    n = link["camera_detections"]
-    assert n > 0 and summary["indices"] == set(range(n))
+    # every detection report that reached the link is in the tlog, and was read
+    n = link["detector"]["reports"]
+    assert n > 0 and summary["reports"] == n
 
 
 def test_agents_in_one_process_talk_only_through_zenoh_on_a_lossy_link(tmp_path):

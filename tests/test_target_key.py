@@ -1,8 +1,8 @@
-"""Which target a camera detection counts as (gcs.run.target_key_for)."""
+"""Which target a detection counts as (gcs.run.target_key_for)."""
 
 import numpy as np
 
-from gcs.link.camera import CameraDetection
+from gcs.link.detections import Detection
 from gcs.mission.scene import Scene
 from gcs.run import target_key_for
 
@@ -12,23 +12,21 @@ def _scene() -> Scene:
                  targets_xy_m=np.array([[5.5, 5.5], [20.5, 10.5]]))
 
 
-def _det(label: str) -> CameraDetection:
-    return CameraDetection(sysid=1, index=0, boot_t_s=1.0, lat_deg=0.0, lon_deg=0.0,
-                           alt_amsl_m=10.0, label=label)
+def _det() -> Detection:
+    return Detection(sysid=1, component=100, lat_deg=0.0, lon_deg=0.0, alt_amsl_m=10.0,
+                     h_acc_m=0.5)
 
 
-def test_a_label_naming_one_of_the_targets_is_that_target():
+def test_a_detection_within_a_cell_and_a_half_of_a_known_target_is_that_target():
     key = target_key_for(_scene())
-    assert key(_det("vsim:target=1"), (0.5, 0.5, 0.0)) == 1
+    assert key(_det(), (20.4, 10.6, 0.0)) == 1
+    assert key(_det(), (5.5 + 1.4, 5.5, 0.0)) == 0
 
 
-def test_a_label_naming_no_target_falls_back_to_the_position_and_makes_no_phantom():
+def test_a_detection_near_no_known_target_is_its_cell_and_never_a_phantom_target():
     key = target_key_for(_scene())
-    # out of range, negative, not a number: judged by where it was seen instead
-    for label in ("vsim:target=7", "vsim:target=-1", "vsim:target=x"):
-        assert key(_det(label), (20.4, 10.6, 0.0)) == 1  # within a cell of target 1
-        far = key(_det(label), (15.5, 15.5, 0.0))  # near no target: its cell, negative
-        assert far == -(1 + 15 * 30 + 15)
-    # so however many such labels arrive, they name at most the scene's targets and cells
-    keys = {key(_det(f"vsim:target={k}"), (5.5, 5.5, 0.0)) for k in range(2, 50)}
-    assert keys == {0}
+    far = key(_det(), (15.5, 15.5, 0.0))  # near no target: its cell, negative
+    assert far == -(1 + 15 * 30 + 15)
+    # however many detections arrive, they name the scene's targets or cells, never more
+    keys = {key(_det(), (x + 0.5, y + 0.5, 0.0)) for x in range(30) for y in range(20)}
+    assert {k for k in keys if k >= 0} == {0, 1}

@@ -53,7 +53,7 @@ class CameraComponent:
     def tick(self, t_s: float) -> None:
         for d in self.vehicle.take_detections():
             self._yaw_at[d.index] = self.vehicle.body.yaw
-            self.mav.send(self.captured(d))
+            self.mav.send(self.tracked(d))
         if t_s >= self._next_s:
             self._next_s = t_s + 1.0
             self.mav.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID,
@@ -74,6 +74,16 @@ class CameraComponent:
         return M.MAVLink_camera_image_captured_message(
             boot_ms(d.t_s), 0, 0, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round(alt * 1000)), rel_mm, q, d.index, 1, f"vsim:target={d.target}".encode())
+
+    def tracked(self, d: Detection) -> mavlink.MAVLink_message:
+        """The detection as CAMERA_TRACKING_GEO_STATUS: an object tracked at its WGS84
+        position."""
+        frame = self.vehicle.frame
+        lat, lon, alt = frame.geo.enu_to_wgs84(d.x_m, d.y_m, d.z_m)
+        nan = float("nan")
+        return M.MAVLink_camera_tracking_geo_status_message(
+            M.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            alt, 0.5, 0.5, 0.0, 0.0, 0.0, nan, nan, nan, nan, 0)
 
     def information(self, t_s: float) -> mavlink.MAVLink_message:
         return M.MAVLink_camera_information_message(

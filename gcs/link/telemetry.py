@@ -1,7 +1,15 @@
 """Telemetry as a typed vehicle state: each message updates one frozen snapshot.
 
-Units are in the field names; positions are the vehicle's MAVLink local NED frame or
-WGS84. ``*_t_s`` fields are ground-clock times of reception (None: never received).
+Units are in the field names; positions are the vehicle's MAVLink local NED frame (its
+EKF origin) or WGS84. ``*_t_s`` fields are ground-clock times of reception (None: never
+received). Only the autopilot component's messages (``AUTOPILOT_COMPONENT``) update the
+state: a companion computer, a camera or a Remote ID unit on the same system has its
+own HEARTBEAT, whose mode and armed bits are not the vehicle's.
+
+Home and the EKF origin are kept apart. LOCAL_POSITION_NED and local setpoints are
+relative to the EKF origin (set at the first GPS fix); home is set at arming, at another
+altitude. HOME_POSITION carries home's WGS84 position and its place in the local frame
+(``home_ned_m``), so the altitude above home is ``home_z - z`` (:attr:`alt_above_home_m`).
 
 :func:`plausible` tells numbers no vehicle can report (NaN or infinite positions, a
 position farther than ``MAX_POS_M`` from home or faster than ``MAX_VEL_MPS``, latitudes
@@ -14,9 +22,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from gcs.geo import GeoOrigin
 from gcs.link.codec import M
 
 LANDED_ON_GROUND = M.MAV_LANDED_STATE_ON_GROUND
+#: the component whose messages are the vehicle's state (PX4 and ArduPilot both use 1)
+AUTOPILOT_COMPONENT = M.MAV_COMP_ID_AUTOPILOT1
+PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
 MAX_POS_M = 1e6
 MAX_VEL_MPS = 1e3
 
@@ -41,12 +53,21 @@ class VehicleTelemetry:
     lon_deg: float | None = None
     alt_amsl_m: float | None = None
     rel_alt_m: float | None = None
-    #: HOME_POSITION (WGS84) and GPS_GLOBAL_ORIGIN (the local frame's origin)
+    #: time_boot_ms of the last GLOBAL_POSITION_INT (vehicle time, s)
+    boot_s: float | None = None
+    #: HOME_POSITION (WGS84), and home in the local frame (x, y, z; None if not finite)
+    home_t_s: float | None = None
     home_wgs84: tuple[float, float, float] | None = None
+    home_ned_m: tuple[float, float, float] | None = None
+    #: GPS_GLOBAL_ORIGIN (the local frame's origin)
     origin_wgs84: tuple[float, float, float] | None = None
-    #: SYS_STATUS / BATTERY_STATUS
+    #: SYS_STATUS / BATTERY_STATUS; a fraction of None with ``sys_status_t_s`` set is a
+    #: battery the autopilot cannot measure (battery_remaining -1), not an empty one
+    sys_status_t_s: float | None = None
     battery_fraction: float | None = None
     battery_v: float | None = None
+    #: SYS_STATUS's pre-arm bit (health): the autopilot's checks pass in this mode
+    prearm_ok: bool = False
     #: EXTENDED_SYS_STATE
     landed_state: int = M.MAV_LANDED_STATE_UNDEFINED
     last_text: str = ""
@@ -54,6 +75,28 @@ class VehicleTelemetry:
     @property
     def position_valid(self) -> bool:
         return self.pos_ned_m is not None and self.lat_deg is not None
+
+    @property
+    def home_local_m(self) -> tuple[float, float, float] | None:
+        """Home in the local NED frame: HOME_POSITION's x, y, z, or (where the autopilot
+        leaves them NaN) home's WGS84 position placed relative to GPS_GLOBAL_ORIGIN."""
+        if self.home_ned_m is not None:
+            return self.home_ned_m
+        if self.home_wgs84 is None or self.origin_wgs84 is None:
+            return None
+        o = self.origin_wgs84
+        e, n, u = GeoOrigin(lat_deg=o[0], lon_deg=o[1], alt_m=o[2]).wgs84_to_enu(
+            *self.home_wgs84)
+        return n, e, -u
+
+    @property
+    def alt_above_home_m(self) -> float | None:
+        """Height above home from the local position and home's place in the local frame
+        (None while either is unknown)."""
+        home = self.home_local_m
+        if self.pos_ned_m is None or home is None:
+            return None
+        return home[2] - self.pos_ned_m[2]
 
     @property
     def on_ground(self) -> bool:
@@ -76,10 +119,11 @@ _CHECKS = {
     "LOCAL_POSITION_NED": lambda m: _bounded((m.x, m.y, m.z), MAX_POS_M)
     and _bounded((m.vx, m.vy, m.vz), MAX_VEL_MPS),
     "GLOBAL_POSITION_INT": lambda m: _on_globe(m.lat, m.lon),
-    "HOME_POSITION": lambda m: _on_globe(m.latitude, m.longitude),
+    "HOME_POSITION": lambda m: _on_globe(m.latitude, m.longitude)
+    and all(not math.isfinite(v) or abs(v) <= MAX_POS_M for v in (m.x, m.y, m.z)),
     "GPS_GLOBAL_ORIGIN": lambda m: _on_globe(m.latitude, m.longitude),
     "SYS_STATUS": lambda m: -1 <= m.battery_remaining <= 100,
-    "CAMERA_IMAGE_CAPTURED": lambda m: _on_globe(m.lat, m.lon),
+    "CAMERA_TRACKING_GEO_STATUS": lambda m: _on_globe(m.lat, m.lon),
 }
 
 
@@ -110,11 +154,15 @@ def _local(s, m, now_s):
 
 def _global(s, m, now_s):
     return replace(s, global_t_s=now_s, lat_deg=_deg(m.lat), lon_deg=_deg(m.lon),
-                   alt_amsl_m=m.alt * 1e-3, rel_alt_m=m.relative_alt * 1e-3)
+                   alt_amsl_m=m.alt * 1e-3, rel_alt_m=m.relative_alt * 1e-3,
+                   boot_s=m.time_boot_ms * 1e-3)
 
 
 def _home(s, m, now_s):
-    return replace(s, home_wgs84=(_deg(m.latitude), _deg(m.longitude), m.altitude * 1e-3))
+    local = (float(m.x), float(m.y), float(m.z))
+    return replace(s, home_t_s=now_s,
+                   home_wgs84=(_deg(m.latitude), _deg(m.longitude), m.altitude * 1e-3),
+                   home_ned_m=local if all(map(math.isfinite, local)) else None)
 
 
 def _origin(s, m, now_s):
@@ -124,7 +172,8 @@ def _origin(s, m, now_s):
 def _sys_status(s, m, now_s):
     frac = None if m.battery_remaining < 0 else m.battery_remaining / 100.0
     volt = None if m.voltage_battery == 65535 else m.voltage_battery * 1e-3
-    return replace(s, battery_fraction=frac, battery_v=volt)
+    return replace(s, sys_status_t_s=now_s, battery_fraction=frac, battery_v=volt,
+                   prearm_ok=bool(m.onboard_control_sensors_health & PREARM_BIT))
 
 
 def _ext_state(s, m, now_s):

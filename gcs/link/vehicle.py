@@ -1,8 +1,14 @@
-"""One vehicle's link: GCS heartbeat, typed telemetry, commands, camera, tlog.
+"""One vehicle's link: GCS heartbeat, typed telemetry, commands, detections, tlog.
 
 Several :class:`VehicleLink` may share one :class:`MavConnection` (one port): each
 registers for its own sysid. Waiting is event-driven: every telemetry update wakes
 the waiters of :meth:`wait_for`, whose deadlines run on the injected clock.
+
+Only the autopilot component (1) sets the vehicle's state (gcs.link.telemetry). The
+system's other components (a detector, a companion computer, a camera, Remote ID) are
+listed by their heartbeats in ``components``; their CAMERA_TRACKING_GEO_STATUS reports
+are the detections (gcs.link.detections). COMMAND_ACKs from any component resolve the
+commands sent to it.
 
 With signing on (the connection's signer), frames are signed by the connection as they
 leave and checked before they arrive here; the tlog and the frame hooks (MAVSDK) get
@@ -12,17 +18,16 @@ every frame without its signature block, as the signing spec asks of logs.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from gcs.clock import Clock, with_deadline
-from gcs.link.camera import CAMERA_COMPONENT, CameraDetection, CameraTracker
 from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
+from gcs.link.detections import Detection, DetectorStats, parse_detection
 from gcs.link.signing import strip_signature
-from gcs.link.telemetry import VehicleTelemetry, plausible, update
+from gcs.link.telemetry import AUTOPILOT_COMPONENT, VehicleTelemetry, plausible, update
 from gcs.link.tlog import TlogWriter
 
 HEARTBEAT_PERIOD_S = 1.0
@@ -48,9 +53,10 @@ class VehicleLinkStats:
     tx_messages: int = 0
     setpoints_sent: int = 0
     heartbeats_sent: int = 0
-    recovery_requests: int = 0
     #: messages dropped for impossible values (telemetry.plausible)
     rx_rejected: int = 0
+    #: messages from the vehicle's other components (not the autopilot)
+    rx_components: int = 0
 
 
 class VehicleLink:
@@ -65,12 +71,14 @@ class VehicleLink:
         self.stats = VehicleLinkStats()
         self.commands = CommandSender(target_system=sysid, own_system=gcs_sysid, clock=clock,
                                       send=self.send)
-        self.camera = CameraTracker(sysid)
-        self.detections: asyncio.Queue[CameraDetection] = asyncio.Queue()
+        self.detector = DetectorStats()
+        self.detections: asyncio.Queue[Detection] = asyncio.Queue()
+        #: the system's other components heard: component id -> (MAV_TYPE, MAV_AUTOPILOT)
+        self.components: dict[int, tuple[int, int]] = {}
+        #: stream requests and their results (gcs.link.streams)
+        self.stream_results: dict[str, str] = {}
         self.frame_hooks: list[Callable[[bytes], None]] = []
         self._changed = asyncio.Event()
-        self._tasks: set[asyncio.Task] = set()
-        self._requesting: set[int] = set()  # detection indices with a request in flight
         conn.register(sysid, self.handle)
 
     # ----- outgoing ---------------------------------------------------------------
@@ -122,39 +130,23 @@ class VehicleLink:
         kind = msg.get_type()
         if kind == "COMMAND_ACK":
             self.commands.on_ack(msg)
-        elif msg.get_srcComponent() == CAMERA_COMPONENT:
-            self._on_camera(kind, msg)
-        else:
+        elif msg.get_srcComponent() == AUTOPILOT_COMPONENT:
             self.state = update(self.state, msg, self.clock.now())
             self._changed.set()
+        else:
+            self._on_component(kind, msg)
 
-    def _on_camera(self, kind: str, msg: M.MAVLink_message) -> None:
-        if kind == "CAMERA_IMAGE_CAPTURED":
-            det = self.camera.on_captured(msg)
+    def _on_component(self, kind: str, msg: M.MAVLink_message) -> None:
+        """A message from another component of the vehicle's system."""
+        self.stats.rx_components += 1
+        if kind == "HEARTBEAT":
+            self.components[msg.get_srcComponent()] = (int(msg.type), int(msg.autopilot))
+        elif kind == "CAMERA_TRACKING_GEO_STATUS":
+            det = parse_detection(msg, self.detector)
             if det is not None:
                 self.detections.put_nowait(det)
-        elif kind == "CAMERA_CAPTURE_STATUS":
-            for index in self.camera.on_status(msg):
-                self._request_detection(index)
-
-    def _request_detection(self, index: int) -> None:
-        if index in self._requesting:  # one request per index at a time (no pile-up)
-            return
-        self._requesting.add(index)
-        self.camera.requested(index)
-        self.stats.recovery_requests += 1
-        task = asyncio.ensure_future(self._request(index))
-        self._tasks.add(task)
-        task.add_done_callback(self._tasks.discard)
-
-    async def _request(self, index: int) -> None:
-        try:
-            with contextlib.suppress(Exception):  # retried at the next status report anyway
-                await self.commands.send(M.MAV_CMD_REQUEST_MESSAGE,
-                                         (M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, index),
-                                         component=CAMERA_COMPONENT, timeout_s=0.5, attempts=2)
-        finally:
-            self._requesting.discard(index)
+        elif kind == "CAMERA_IMAGE_CAPTURED":
+            self.detector.photos += 1
 
     async def wait_for(self, what: str, pred: Callable[[VehicleTelemetry], bool],
                        timeout_s: float) -> VehicleTelemetry:
@@ -171,6 +163,4 @@ class VehicleLink:
         return self.state
 
     def close(self) -> None:
-        for task in list(self._tasks):
-            task.cancel()
         self.conn.unregister(self.sysid)

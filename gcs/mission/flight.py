@@ -6,9 +6,15 @@ origin = [47.397742, 8.545594, 488.0]   # WGS84 lat_deg, lon_deg, alt_m AMSL of 
                                         # origin (ENU 0, 0, 0); default: this point
 
 [run]                                   # optional
+search_alt_m = 15.0                     # flown at this height above home, 5..120 m; the
+                                        # detector's footprint there is search.sensor_side_m
+rtl_alt_m = 20.0                        # return altitude of the first vehicle (default:
+rtl_alt_step_m = 5.0                    #   search_alt_m + 5); each next one this much higher
+relaunch_after_failsafe = false         # take off again a vehicle found landed after a
+                                        # link outage (or when resumed); off: it stays down
+preflight_timeout_s = 180.0             # wait this long for a GPS fix and a position estimate
+arm_timeout_s = 60.0                    # try arming this long while pre-arm checks refuse
 setpoint_hz = 15.0                      # setpoint stream rate, >= 10 Hz
-camera_fov_deg = 90.0                   # search altitude h: sensor_side_m = 2 h tan(fov/2)
-altitude_margin_m = 0.1                 # flown above h, so the camera sees a little more
 belief_epsilon = 1e-4                   # end when less belief than this is left
 end_action = "rtl"                      # or "land"
 min_battery = 0.3                       # preflight: refuse below this charge fraction
@@ -47,15 +53,36 @@ from gcs.mission._fields import (
 AUTOPILOTS = ("px4", "ardupilot", "mavsdk")
 END_ACTIONS = ("rtl", "land")
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
-RUN_KEYS = ("setpoint_hz", "camera_fov_deg", "altitude_margin_m", "belief_epsilon",
+RUN_KEYS = ("search_alt_m", "rtl_alt_m", "rtl_alt_step_m", "relaunch_after_failsafe",
+            "preflight_timeout_s", "arm_timeout_s", "setpoint_hz", "belief_epsilon",
             "end_action", "min_battery", "signing_key_file", "snapshot_period_s")
+#: keys of earlier versions, and what replaced them
+RETIRED_RUN_KEYS = {
+    "camera_fov_deg": "the search altitude is run.search_alt_m and the detector's footprint "
+                      "there is search.sensor_side_m; remove run.camera_fov_deg",
+    "altitude_margin_m": "the search altitude is run.search_alt_m; remove "
+                         "run.altitude_margin_m",
+}
+#: the search altitude's default and floor (metres above home): low enough for a small
+#: detector footprint, high enough above people, shrubs and the GPS altitude error
+DEFAULT_SEARCH_ALT_M = 15.0
+MIN_SEARCH_ALT_M = 5.0
+MAX_SEARCH_ALT_M = 120.0
+#: the simulated detector sees this much beyond the footprint on each side (m), so the
+#: belief never clears a cell the camera did not see
+SIM_FOOTPRINT_MARGIN_M = 0.1
 
 
 @dataclass(frozen=True, kw_only=True)
 class RunSpec:
+    search_alt_m: float = DEFAULT_SEARCH_ALT_M
+    #: None: search_alt_m + 5
+    rtl_alt_m: float | None = None
+    rtl_alt_step_m: float = 5.0
+    relaunch_after_failsafe: bool = False
+    preflight_timeout_s: float = 180.0
+    arm_timeout_s: float = 60.0
     setpoint_hz: float = 15.0
-    camera_fov_deg: float = 90.0
-    altitude_margin_m: float = 0.1
     belief_epsilon: float = 1e-4
     end_action: str = "rtl"
     min_battery: float = 0.3
@@ -64,10 +91,17 @@ class RunSpec:
     #: the journal's belief snapshots (gcs.resume): this often, in mission seconds
     snapshot_period_s: float = 10.0
 
-    def search_alt_m(self, sensor_side_m: float) -> float:
-        """h from side = 2 h tan(fov / 2), plus the margin."""
-        half = math.radians(self.camera_fov_deg) / 2.0
-        return sensor_side_m / (2.0 * math.tan(half)) + self.altitude_margin_m
+    def rtl_alt_for(self, rank: int) -> float:
+        """The return altitude of the fleet's ``rank``-th vehicle (0, 1, ... by id): each
+        one a step higher, so vehicles returning at once do not share an altitude."""
+        base = self.rtl_alt_m if self.rtl_alt_m is not None else self.search_alt_m + 5.0
+        return base + rank * self.rtl_alt_step_m
+
+    def sim_fov_deg(self, sensor_side_m: float) -> float:
+        """The field of view that gives vehicle-sim's detector the footprint
+        ``sensor_side_m`` (plus SIM_FOOTPRINT_MARGIN_M a side) at the search altitude."""
+        half = (sensor_side_m / 2.0 + SIM_FOOTPRINT_MARGIN_M) / self.search_alt_m
+        return math.degrees(2.0 * math.atan(half))
 
 
 def parse_origin(path: Path, value: Any) -> tuple[float, float, float]:
@@ -86,12 +120,23 @@ def parse_origin(path: Path, value: Any) -> tuple[float, float, float]:
 
 
 def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
+    for key, why in RETIRED_RUN_KEYS.items():
+        if key in table:
+            raise MissionFileError(path, f"run.{key}", f"no longer read: {why}")
     check_keys(path, "run", table, RUN_KEYS, {})
     kw: dict[str, Any] = {}
     checks = {
+        "search_alt_m": (f"a number of metres above home from {MIN_SEARCH_ALT_M:g} to "
+                         f"{MAX_SEARCH_ALT_M:g}",
+                         lambda v: MIN_SEARCH_ALT_M <= v <= MAX_SEARCH_ALT_M),
+        "rtl_alt_m": (f"a number of metres above home from {MIN_SEARCH_ALT_M:g} to "
+                      f"{MAX_SEARCH_ALT_M:g}",
+                      lambda v: MIN_SEARCH_ALT_M <= v <= MAX_SEARCH_ALT_M),
+        "rtl_alt_step_m": ("a number of metres from 0 to 20", lambda v: 0 <= v <= 20),
+        "preflight_timeout_s": ("a number of seconds from 10 to 3600",
+                                lambda v: 10 <= v <= 3600),
+        "arm_timeout_s": ("a number of seconds from 5 to 600", lambda v: 5 <= v <= 600),
         "setpoint_hz": ("a number of Hz from 10 to 50", lambda v: 10 <= v <= 50),
-        "camera_fov_deg": ("a number of degrees in (0, 179]", lambda v: 0 < v <= 179),
-        "altitude_margin_m": ("a number of metres from 0 to 10", lambda v: 0 <= v <= 10),
         "belief_epsilon": ("a number in [0, 1)", lambda v: 0 <= v < 1),
         "min_battery": ("a charge fraction in [0, 1]", lambda v: 0 <= v <= 1),
         "snapshot_period_s": ("a number of seconds in [0.5, 3600]",
@@ -100,6 +145,12 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
     for key, (expected, ok) in checks.items():
         if key in table:
             kw[key] = number_field(path, f"run.{key}", table[key], expected, ok)
+    if "relaunch_after_failsafe" in table:
+        v = table["relaunch_after_failsafe"]
+        if not isinstance(v, bool):
+            raise MissionFileError(path, "run.relaunch_after_failsafe",
+                                   f"expected true or false, got {show(v)}")
+        kw["relaunch_after_failsafe"] = v
     if "end_action" in table:
         v = table["end_action"]
         if v not in END_ACTIONS:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.mission._fields import MissionFileError, check_keys, number_field, show
+from gcs.mission.flight import RunSpec
 from gcs.safety.fence import Fence, PolygonError, check_polygon
 
 SAFETY_KEYS = ("geofence", "fence_margin_m", "min_alt_m", "max_alt_m", "min_separation_m")
@@ -84,17 +85,23 @@ def parse_safety(path: Path, table: dict[str, Any]) -> SafetySpec:
     return spec
 
 
-def check_safety_mission(path: Path, spec: SafetySpec, search_alt_m: float,
+def check_safety_mission(path: Path, spec: SafetySpec, run: RunSpec,
                          starts: list[tuple[float, float]]) -> None:
-    """The search altitude within the limits, and the starts far enough apart."""
-    if search_alt_m < spec.min_alt_m:
+    """The search and return altitudes within the limits, and the starts far enough
+    apart."""
+    alt = run.search_alt_m
+    if alt < spec.min_alt_m:
         raise MissionFileError(path, "safety.min_alt_m", f"expected at most the search altitude "
-                               f"{search_alt_m:.2f} m (search.sensor_side_m, run.camera_fov_deg, "
-                               f"run.altitude_margin_m), got {spec.min_alt_m:g}")
-    if search_alt_m > spec.max_alt_m:
+                               f"{alt:g} m (run.search_alt_m), got {spec.min_alt_m:g}")
+    if alt > spec.max_alt_m:
         raise MissionFileError(path, "safety.max_alt_m", f"expected at least the search altitude "
-                               f"{search_alt_m:.2f} m (search.sensor_side_m, run.camera_fov_deg, "
-                               f"run.altitude_margin_m), got {spec.max_alt_m:g}")
+                               f"{alt:g} m (run.search_alt_m), got {spec.max_alt_m:g}")
+    top = run.rtl_alt_for(max(len(starts) - 1, 0))
+    if top > spec.max_alt_m:
+        raise MissionFileError(path, "run.rtl_alt_m", (
+            f"expected the highest return altitude ({top:g} m for {len(starts)} vehicles: "
+            f"run.rtl_alt_m + rank x run.rtl_alt_step_m) at most safety.max_alt_m = "
+            f"{spec.max_alt_m:g} m; lower run.rtl_alt_m or run.rtl_alt_step_m"))
     for k, (x, y) in enumerate(starts):
         for j in range(k):
             d = math.hypot(x - starts[j][0], y - starts[j][1])

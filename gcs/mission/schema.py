@@ -321,8 +321,7 @@ def load_mission(path: str | PathLike[str]) -> Mission:
     run = parse_run(p, _table(p, data, "run"))
     check_shared_keys(p, run, vehicles)
     safety = parse_safety(p, _table(p, data, "safety"))
-    check_safety_mission(p, safety, run.search_alt_m(search.sensor_side_m),
-                         [v.start_xy_m for v in vehicles])
+    check_safety_mission(p, safety, run, [v.start_xy_m for v in vehicles])
     network = (parse_network(p, data["network"], {v.id for v in vehicles})
                if "network" in data else None)
     zenoh = parse_zenoh(p, data.get("zenoh", {}))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import resource
+from dataclasses import asdict
 
 from gcs.metrics import build_metrics, prior_rank_ideal
 from gcs.planner.belief import FoundTargets
@@ -53,15 +54,23 @@ def link_stats(agent, link, conn) -> dict:
         "search_duration_s": duration,
         "commands_sent": cmd.sent, "command_retries": cmd.retries,
         "acks_unmatched": cmd.acks_unmatched,
-        "camera_detections": len(link.camera.seen), "camera_duplicates": link.camera.duplicates,
-        "camera_recovered": link.camera.recovered,
-        "recovery_requests": st.recovery_requests, "rx_rejected": st.rx_rejected,
+        "detector": asdict(link.detector), "components": {
+            str(c): _component(t) for c, (t, _) in sorted(link.components.items())},
+        "stream_requests": dict(link.stream_results), "rx_rejected": st.rx_rejected,
+        "rx_components": st.rx_components,
         "connection": conn.text, "connection_malformed": conn.counters.malformed,
         "connection_datagrams": conn.counters.datagrams,
         "tlog_frames": link.tlog.frames if link.tlog is not None else 0,
         "adapter": agent.ap.stats(),
         "signing": signing_stats(conn, link.sysid),
     }
+
+
+def _component(mav_type: int) -> str:
+    from gcs.link.codec import M
+
+    enum = M.enums["MAV_TYPE"].get(mav_type)
+    return enum.name.removeprefix("MAV_TYPE_") if enum is not None else str(mav_type)
 
 
 def signing_stats(conn, sysid: int) -> dict | None:
@@ -106,7 +115,8 @@ def build_report(result) -> dict:
             "peer_stamps_refused": rec.peer_stamps_refused,
             "armed_at_end": link.state.armed, "landed_at_end": link.state.on_ground,
             "detections": [{"target": d.key, "t_s": d.t_s, "x_m": d.x_m, "y_m": d.y_m,
-                            "lat_deg": d.lat_deg, "lon_deg": d.lon_deg, "label": d.label}
+                            "lat_deg": d.lat_deg, "lon_deg": d.lon_deg,
+                            "component": d.component}
                            for d in rec.detections],
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
@@ -117,18 +127,27 @@ def build_report(result) -> dict:
             "peer_bus": vars(a.bus.stats).copy() if hasattr(a.bus, "stats") else None,
             "search_end_t_s": rec.samples[-1][0] if rec.samples else None,
             "link": link_stats(a, link, conn),
+            "arm_refusals": a.ap.arm_refusals, "notes": list(a.ap.notes),
+            "rtl_alt_m": a.cfg.rtl_alt_m,
+            # the vehicle's own clock (time_boot_ms) per mission second (gcs.link.timecheck)
+            "vehicle_clock_ratio": _clock_ratio(result, rec.vehicle_id),
         })
     metrics["run"] = {"speedup": result.speedup, "wall_s": result.wall_s,
                       # this ground process's peak resident memory (Linux: kB -> MB)
                       "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                       "aborted": result.aborted, "origin": list(m.origin),
-                      "search_alt_m": m.run.search_alt_m(m.search.sensor_side_m),
+                      "search_alt_m": m.run.search_alt_m,
                       "search_start_tlog_s": result.search_start_tlog_s,
                       "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()},
                       "tasks_left": result.tasks_left, "threads_left": result.threads_left,
                       "resumed": resumed_at(result)}
     metrics["vehicle_runs"] = runs
     return metrics
+
+
+def _clock_ratio(result, vid: int) -> float | None:
+    check = getattr(result, "vehicle_clocks", {}).get(vid)
+    return None if check is None else check.ratio
 
 
 def resumed_at(result) -> list[dict]:

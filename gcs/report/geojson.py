@@ -39,7 +39,7 @@ def detections_collection(result, report: dict) -> dict:
                                        "coordinates": [round(d["lon_deg"], 8),
                                                        round(d["lat_deg"], 8)]},
                           "properties": {"vehicle": v["id"], "target": d["target"],
-                                         "t_s": round(d["t_s"], 2), "label": d["label"]}})
+                                         "t_s": round(d["t_s"], 2), "component": d["component"]}})
     return {"type": "FeatureCollection", "features": feats}
 
 

@@ -1,13 +1,14 @@
 """Property-based fuzzing of the ground side's MAVLink input path (hypothesis), no sockets.
 
 Datagrams go in where the transport delivers them (``MavConnection.receive``): decoding,
-routing by source system, then ``VehicleLink.handle`` (telemetry, COMMAND_ACK, camera).
-Frames are built with pymavlink's own MAVLink 2 encoder. Checked: nothing raises (no
-handler errors either), malformed datagrams and messages with impossible values are
-counted and dropped, the typed vehicle state only ever holds finite, plausible numbers,
-camera gap recovery stays bounded, and messages from or for other systems change
-nothing. ``tests/link/test_vehicle_link.py`` has the hand-written cases; examples here
-are bounded and derandomized, so the file runs in seconds and the same way every time.
+routing by source system, then ``VehicleLink.handle`` (telemetry, COMMAND_ACK,
+detections). Frames are built with pymavlink's own MAVLink 2 encoder. Checked: nothing
+raises (no handler errors either), malformed datagrams and messages with impossible
+values are counted and dropped, the typed vehicle state only ever holds finite, plausible
+numbers, messages from the system's other components never change the vehicle's state,
+photos never become detections, and messages from or for other systems change nothing.
+``tests/link/test_vehicle_link.py`` has the hand-written cases; examples here are bounded
+and derandomized, so the file runs in seconds and the same way every time.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from hypothesis import strategies as st
 from link_helpers import settle
 
 from gcs.clock import ManualClock
-from gcs.link.camera import MAX_MISSING
 from gcs.link.codec import M, decode_datagram
 from gcs.link.connection import MavConnection
 from gcs.link.telemetry import MAX_POS_M, MAX_VEL_MPS
@@ -83,10 +83,11 @@ def assert_sane(conn: FakeConn, link: VehicleLink) -> None:
                      (s.origin_wgs84 or (0, 0))[:2]):
         assert lat is None or (abs(lat) <= 90 and abs(lon) <= 180)
     assert s.battery_fraction is None or 0.0 <= s.battery_fraction <= 1.0
-    assert len(link.camera.missing()) <= MAX_MISSING
-    assert len(link._tasks) <= MAX_MISSING
+    if s.home_ned_m is not None:
+        assert all(math.isfinite(v) and abs(v) <= MAX_POS_M for v in s.home_ned_m)
     for det in list(link.detections._queue):  # type: ignore[attr-defined]
         assert abs(det.lat_deg) <= 90 and abs(det.lon_deg) <= 180
+        assert det.component != 1
 
 
 # ----- strategies -----------------------------------------------------------------------
@@ -114,12 +115,13 @@ def floats(draw, n: int) -> list[float]:
 
 @st.composite
 def telemetry(draw):
-    """(message, source component): what a vehicle and its camera send, any field values."""
+    """(message, source component): what a vehicle, its detector and its other components
+    send, any field values."""
     kind = draw(st.sampled_from(["heartbeat", "local", "global", "home", "origin", "sys",
-                                 "ext", "text", "ack", "captured", "status"]))
+                                 "ext", "text", "ack", "tracking", "photo"]))
     if kind == "heartbeat":
         return M.MAVLink_heartbeat_message(draw(u8), draw(u8), draw(u8), draw(u32), draw(u8),
-                                           3), 1
+                                           3), draw(st.sampled_from([1, 1, 100, 191, 236]))
     if kind == "local":
         return M.MAVLink_local_position_ned_message(draw(u32), *draw(floats(6))), 1
     if kind == "global":
@@ -129,7 +131,8 @@ def telemetry(draw):
         lat, lon, alt = draw(LAT), draw(LON), draw(i32)
         if kind == "origin":
             return M.MAVLink_gps_global_origin_message(lat, lon, alt), 1
-        return M.MAVLink_home_position_message(lat, lon, alt, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0), 1
+        return M.MAVLink_home_position_message(lat, lon, alt, *draw(floats(3)), [1, 0, 0, 0],
+                                               0, 0, 0), 1
     if kind == "sys":
         return M.MAVLink_sys_status_message(0, 0, 0, draw(u16), draw(u16), 0, draw(i8), 0, 0, 0,
                                             0, 0, 0), 1
@@ -139,12 +142,15 @@ def telemetry(draw):
         return M.MAVLink_statustext_message(draw(u8), draw(st.binary(max_size=50))), 1
     if kind == "ack":
         return M.MAVLink_command_ack_message(draw(u16), draw(u8), 0, 0, draw(u8), draw(u8)), 1
-    index = draw(st.one_of(st.integers(-2, 20), i32))
-    if kind == "captured":
+    comp = draw(st.sampled_from([100, 191, 1]))
+    if kind == "photo":
+        index = draw(st.one_of(st.integers(-2, 20), i32))
         return M.MAVLink_camera_image_captured_message(
             draw(u32), 0, 0, draw(LAT), draw(LON), draw(i32), draw(i32), [1, 0, 0, 0], index,
-            draw(st.sampled_from([1, 0, -1])), draw(st.binary(max_size=30))), 100
-    return M.MAVLink_camera_capture_status_message(draw(u32), 0, 0, 0, 0, 0, index, 0), 100
+            draw(st.sampled_from([1, 0, -1])), draw(st.binary(max_size=30))), comp
+    return M.MAVLink_camera_tracking_geo_status_message(
+        draw(st.sampled_from([0, 1, 2, 5, 255])), draw(LAT), draw(LON), *draw(floats(10)),
+        0), comp
 
 
 @st.composite
@@ -221,24 +227,32 @@ def test_the_plausibility_rules_name_what_is_impossible():
     assert plausible(M.MAVLink_sys_status_message(0, 0, 0, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0))
 
 
-def test_a_huge_image_count_asks_for_a_bounded_number_of_detections():
-    """image_count 2**31 - 1 (a corrupt or hostile status) used to build a list of two
-    billion missing indices; now the lowest MAX_MISSING are asked for, one request per
-    index at a time, however many status reports arrive."""
+@FUZZ
+@given(msgs=st.lists(telemetry(), min_size=1, max_size=15))
+def test_the_systems_other_components_never_change_the_vehicles_state(msgs):
+    """A companion computer, a camera or a Remote ID unit shares the vehicle's sysid; only
+    the autopilot component (1) says what the vehicle is doing."""
     async def body(conn, link):
-        status = M.MAVLink_camera_capture_status_message(0, 0, 0, 0, 0, 0, 2**31 - 1, 0)
-        for _ in range(10):  # ten seconds: a status report each, the requests time out
-            for _ in range(5):
-                conn.receive(encode(status, compid=100))
-            for _ in range(10):
-                link.clock.advance(0.1)
-                await settle(3)
-            assert len(link._tasks) <= MAX_MISSING
-        requests = [m for f in conn.frames for m in decode_datagram(f)[0]
-                    if m.get_type() == "COMMAND_LONG"]
-        assert requests and all(r.command == M.MAV_CMD_REQUEST_MESSAGE for r in requests)
-        assert {int(r.param2) for r in requests} <= set(range(MAX_MISSING))
-        assert link.stats.recovery_requests <= 2 * MAX_MISSING
+        for msg, comp in msgs:
+            if comp == 1:
+                continue
+            state = link.state
+            conn.receive(encode(msg, compid=comp))
+            assert link.state == state
+        assert_sane(conn, link)
+
+    run(body)
+
+
+def test_a_thousand_photos_are_counted_and_are_never_detections():
+    """A camera taking interval photos sends CAMERA_IMAGE_CAPTURED for every image; an
+    image is not an object found."""
+    async def body(conn, link):
+        for k in range(1000):
+            conn.receive(encode(M.MAVLink_camera_image_captured_message(
+                k, 0, 0, 473977000 + k, 85455000, 500000, 12000, [1, 0, 0, 0], k, 1,
+                f"photo_{k:04d}.jpg".encode()), compid=100))
+        assert link.detector.photos == 1000 and link.detections.empty()
         assert_sane(conn, link)
 
     run(body)

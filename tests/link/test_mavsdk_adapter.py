@@ -14,7 +14,7 @@ from mavsdk.plugins.action import ActionError, ActionResult  # noqa: E402
 from mavsdk.plugins.offboard import OffboardError, OffboardResult  # noqa: E402
 
 from gcs.clock import ScaledClock  # noqa: E402
-from gcs.link.adapters import AdapterError, make_adapter  # noqa: E402
+from gcs.link.adapters import AdapterError, PreflightError, make_adapter  # noqa: E402
 from gcs.link.adapters.mavsdk import MavsdkAdapter, adapter_error  # noqa: E402
 from gcs.link.connection import MavConnection  # noqa: E402
 from gcs.link.tlog import TlogWriter  # noqa: E402
@@ -131,18 +131,18 @@ def ap_sysid() -> int:
     return MAVSDK_SYSID
 
 
-async def refused_arm(tmp_path) -> AdapterError:
+async def refused_arm(tmp_path) -> tuple[PreflightError, int]:
     clock = ScaledClock(SPEEDUP)
     conn, link = await open_link(tmp_path, clock)
     sim = start_sim(conn.transport.bound[1], VSIM_ARM_DENY=1.0)
-    ap = make_adapter("mavsdk", link)
+    ap = make_adapter("mavsdk", link, arm_timeout_s=8.0)
     hb = asyncio.ensure_future(link.heartbeat_loop())
     try:
         await ap.start()
         await ap.preflight()
-        with pytest.raises(AdapterError) as info:
+        with pytest.raises(PreflightError) as info:
             await ap.takeoff(3.0)
-        return info.value
+        return info.value, ap.arm_refusals
     finally:
         hb.cancel()
         await ap.close()
@@ -152,7 +152,9 @@ async def refused_arm(tmp_path) -> AdapterError:
 
 
 @pytest.mark.integration
-def test_a_refused_arm_is_a_typed_one_line_error(tmp_path):
-    e = asyncio.run(asyncio.wait_for(refused_arm(tmp_path), 60.0))
-    assert e.action == "arm" and e.result.startswith("COMMAND_DENIED")
-    assert str(e) == f"arm failed: {e.result}"
+def test_a_refused_arm_is_tried_again_then_a_one_line_error_with_mavsdks_result(tmp_path):
+    e, refusals = asyncio.run(asyncio.wait_for(refused_arm(tmp_path), 60.0))
+    assert refusals >= 2  # pre-arm checks can pass later: a refusal is tried again
+    assert str(e).startswith("vehicle 1: preflight: not ready to arm within 8 s "
+                             "(run.arm_timeout_s): arm failed: COMMAND_DENIED")
+    assert "\n" not in str(e)

@@ -1,4 +1,4 @@
-"""VehicleLink without sockets: telemetry, camera gap recovery, malformed input, tlog."""
+"""VehicleLink without sockets: telemetry, components, detections, malformed input, tlog."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import shutil
 import subprocess
 import sys
 
-from link_helpers import settle
 from pymavlink import mavutil
 
 from gcs.clock import ManualClock
@@ -30,10 +29,17 @@ class FakeConn(MavConnection):
         return [decode_datagram(f)[0][0] for f in self.frames]
 
 
-def captured(index: int, target: int):
+def captured(index: int):
+    """A photo: CAMERA_IMAGE_CAPTURED, which says an image was taken, nothing more."""
     return M.MAVLink_camera_image_captured_message(
         1000 + index, 0, 0, 473977420, 85455940, 488000, 0, [1, 0, 0, 0], index, 1,
-        f"vsim:target={target}".encode())
+        f"photo_{index:04d}.jpg".encode())
+
+
+def tracking(lat_e7: int, lon_e7: int, status: int = M.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE):
+    nan = float("nan")
+    return M.MAVLink_camera_tracking_geo_status_message(status, lat_e7, lon_e7, 489.5, 0.5,
+                                                        0.5, 0, 0, 0, nan, 12.0, nan, nan, 0)
 
 
 def frame(msg, comp=1):
@@ -61,29 +67,77 @@ def test_telemetry_becomes_a_typed_state():
     asyncio.run(main())
 
 
-def test_a_missed_detection_is_requested_again_and_duplicates_are_dropped():
+def test_detections_are_tracking_reports_from_other_components_and_photos_are_not():
     async def main():
         conn = FakeConn()
         link = VehicleLink(conn=conn, sysid=1, clock=ManualClock())
-        conn.receive(frame(captured(0, 5), comp=100))
-        conn.receive(frame(captured(2, 7), comp=100))  # index 1 was lost
-        conn.receive(frame(M.MAVLink_camera_capture_status_message(0, 0, 0, 0, 0, 0, 3, 0),
+        conn.receive(frame(M.MAVLink_heartbeat_message(M.MAV_TYPE_CAMERA,
+                                                       M.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3),
                            comp=100))
-        await settle()
-        reqs = [m for m in conn.sent() if m.get_type() == "COMMAND_LONG"]
-        assert len(reqs) == 1
-        r = reqs[0]
-        assert r.command == M.MAV_CMD_REQUEST_MESSAGE and r.target_component == 100
-        assert (r.param1, r.param2) == (M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, 1)
-        conn.receive(frame(captured(1, 9), comp=100))
-        conn.receive(frame(captured(1, 9), comp=100))  # re-sent twice
+        conn.receive(frame(tracking(473977420, 85455940), comp=100))
+        conn.receive(frame(tracking(473977500, 85456000), comp=191))  # a companion computer
+        conn.receive(frame(tracking(0, 0, status=0), comp=100))  # IDLE: tracking nothing
+        conn.receive(frame(tracking(0, 0), comp=100))  # ACTIVE without a position
+        for k in range(5):  # an interval camera's photos
+            conn.receive(frame(captured(k), comp=100))
+        conn.receive(frame(tracking(473977420, 85455940), comp=1))  # not from the autopilot
         got = []
         while not link.detections.empty():
             got.append(link.detections.get_nowait())
-        assert [d.index for d in got] == [0, 2, 1]
-        assert [d.label for d in got] == ["vsim:target=5", "vsim:target=7", "vsim:target=9"]
-        assert link.camera.duplicates == 1 and link.camera.recovered == 1
-        assert link.camera.missing() == []
+        assert [(round(d.lat_deg, 7), d.component) for d in got] == [(47.397742, 100),
+                                                                      (47.3977500, 191)]
+        assert got[0].alt_amsl_m == 489.5 and got[0].h_acc_m == 0.5
+        d = link.detector
+        assert (d.reports, d.idle, d.rejected, d.photos) == (2, 1, 1, 5)
+        assert link.components == {100: (M.MAV_TYPE_CAMERA, M.MAV_AUTOPILOT_INVALID)}
+        link.close()
+
+    asyncio.run(main())
+
+
+def test_a_companions_heartbeat_does_not_set_the_vehicles_mode_or_armed_state():
+    """A companion computer on the vehicle's own sysid (component 191) sends HEARTBEAT
+    with its own type and base_mode; only the autopilot's (component 1) is the vehicle's."""
+    async def main():
+        conn = FakeConn()
+        clock = ManualClock(1.0)
+        link = VehicleLink(conn=conn, sysid=1, clock=clock)
+        armed = M.MAV_MODE_FLAG_SAFETY_ARMED | M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        conn.receive(frame(M.MAVLink_heartbeat_message(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, armed, 6 << 16, 4, 3)))
+        clock.advance(0.5)
+        for comp, mav_type in ((191, M.MAV_TYPE_ONBOARD_CONTROLLER), (236, M.MAV_TYPE_ODID)):
+            conn.receive(frame(M.MAVLink_heartbeat_message(
+                mav_type, M.MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3), comp=comp))
+        s = link.state
+        assert s.armed and s.custom_mode == 6 << 16 and s.heartbeat_t_s == 1.0
+        assert s.vehicle_type == M.MAV_TYPE_QUADROTOR and s.autopilot == M.MAV_AUTOPILOT_PX4
+        assert set(link.components) == {191, 236}
+        link.close()
+
+    asyncio.run(main())
+
+
+def test_home_and_the_ekf_origin_are_kept_apart():
+    """LOCAL_POSITION_NED is relative to the EKF origin; home (set at arming) is elsewhere
+    in that frame, so the altitude above home is home_z - z, not -z."""
+    async def main():
+        conn = FakeConn()
+        link = VehicleLink(conn=conn, sysid=1, clock=ManualClock(1.0))
+        conn.receive(frame(M.MAVLink_gps_global_origin_message(473977420, 85455940, 489825)))
+        conn.receive(frame(M.MAVLink_home_position_message(
+            473977420, 85455940, 490495, 0.0, 0.0, -0.67, [1, 0, 0, 0], 0, 0, 0)))
+        conn.receive(frame(M.MAVLink_local_position_ned_message(5, 3.0, 4.0, -10.67, 0, 0, 0)))
+        s = link.state
+        assert s.home_ned_m[:2] == (0.0, 0.0) and abs(s.home_ned_m[2] + 0.67) < 1e-6
+        assert s.home_wgs84[2] == 490.495
+        assert abs(s.alt_above_home_m - 10.0) < 1e-6
+        nan = float("nan")  # an autopilot that cannot place home: from the two WGS84 points
+        conn.receive(frame(M.MAVLink_home_position_message(
+            473977420, 85455940, 490495, nan, nan, nan, [1, 0, 0, 0], 0, 0, 0)))
+        s = link.state
+        assert s.home_ned_m is None and abs(s.home_local_m[2] - (-0.67)) < 1e-6
+        assert abs(s.alt_above_home_m - 10.0) < 1e-6
         link.close()
 
     asyncio.run(main())

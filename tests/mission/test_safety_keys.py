@@ -81,8 +81,9 @@ def test_a_closed_ring_drops_its_repeated_vertex(tmp_path: Path) -> None:
     ("min_separation_m = 0", 20.0, "safety.min_separation_m", "positive"),
     ("min_separation_m = nan", 20.0, "safety.min_separation_m", "positive"),
     ("min_alt_m = 5\nmax_alt_m = 4", 20.0, "safety.max_alt_m", "more than safety.min_alt_m"),
-    ("min_alt_m = 3", 20.0, "safety.min_alt_m", "search altitude 2.60 m"),
-    ("max_alt_m = 2", 20.0, "safety.max_alt_m", "search altitude 2.60 m"),
+    ("min_alt_m = 16", 20.0, "safety.min_alt_m", "search altitude 15 m"),
+    ("max_alt_m = 12", 20.0, "safety.max_alt_m", "search altitude 15 m"),
+    ("max_alt_m = 22", 20.0, "run.rtl_alt_m", "highest return altitude (25 m for 2"),
     ("speed_limit = 3", 20.0, "safety.speed_limit", "unknown key"),
     ("", 12.0, "vehicles[1].start", "at least safety.min_separation_m = 3 m"),
 ])

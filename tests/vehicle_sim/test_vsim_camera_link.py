@@ -24,28 +24,16 @@ def test_target_under_the_vehicle_is_reported_and_one_outside_never(start_sim, t
     c.recv("HEARTBEAT", cond=lambda h: h.get_srcComponent() == M.MAV_COMP_ID_CAMERA
            and h.type == M.MAV_TYPE_CAMERA)
     arm_and_takeoff_px4(c)
-    cap = c.recv("CAMERA_IMAGE_CAPTURED", timeout=5.0)
+    cap = c.recv("CAMERA_TRACKING_GEO_STATUS", timeout=5.0)
     assert cap.get_srcSystem() == 1 and cap.get_srcComponent() == M.MAV_COMP_ID_CAMERA
-    assert cap.image_index == 0 and cap.file_url.startswith("vsim:target=0")
+    assert cap.tracking_status == M.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
     lat, lon, _ = DEFAULT_ORIGIN.enu_to_wgs84(10.3, 10.2, 0.0)
     assert cap.lat == round(lat * 1e7) and cap.lon == round(lon * 1e7)
-    # detected on the way up: once the footprint covered the target's cell centre
-    assert 0 < cap.time_boot_ms < c.recv("LOCAL_POSITION_NED", fresh=True).time_boot_ms
-    # hover 3 s more: the status counts exactly one detection, and target 1 never appears
+    # hover 3 s more: target 1 is never reported
     t0 = c.recv("LOCAL_POSITION_NED", fresh=True).time_boot_ms
     wait_for(c, lambda m: m.time_boot_ms > t0 + 3000, "3 s", 5.0, "LOCAL_POSITION_NED")
-    st = c.recv("CAMERA_CAPTURE_STATUS", fresh=True)
-    assert st.image_count == 1
-    assert c.box.get("CAMERA_IMAGE_CAPTURED") is None or not c.box["CAMERA_IMAGE_CAPTURED"]
-    # a lost report is recovered by index with REQUEST_MESSAGE to the camera component
-    ack = c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, 0,
-                    comp=M.MAV_COMP_ID_CAMERA)
-    assert ack.result == M.MAV_RESULT_ACCEPTED
-    again = c.recv("CAMERA_IMAGE_CAPTURED")
-    assert (again.image_index, again.lat, again.time_boot_ms) == (0, cap.lat, cap.time_boot_ms)
-    ack = c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_CAMERA_IMAGE_CAPTURED, 5,
-                    comp=M.MAV_COMP_ID_CAMERA)
-    assert ack.result == M.MAV_RESULT_DENIED
+    lat1, lon1, _ = DEFAULT_ORIGIN.enu_to_wgs84(14.0, 10.0, 0.0)
+    assert all(m.lat != round(lat1 * 1e7) for m in c.box.get("CAMERA_TRACKING_GEO_STATUS", []))
     v = sim.running.vehicles[0]
     assert [d.target for d in v.camera.detections] == [0]
     side = 2 * v.state().alt_m * math.tan(math.radians(45))

@@ -1,5 +1,8 @@
-"""ArduPilot Copter: GUIDED, arm, then NAV_TAKEOFF (altitude above home). GUIDED takes
-SET_POSITION_TARGET_LOCAL_NED directly, so no extra mode switch is needed to search."""
+"""ArduPilot Copter: GUIDED, arm once the pre-arm checks pass, then NAV_TAKEOFF (metres
+above home: ArduCopter/GCS_MAVLink_Copter.cpp ``handle_MAV_CMD_NAV_TAKEOFF``). GUIDED
+flies SET_POSITION_TARGET_LOCAL_NED directly, so no extra mode switch is needed to
+search. The takeoff is sent at once after arming: ArduCopter disarms a vehicle that has
+not taken off within DISARM_DELAY (10 s; ArduCopter/motors.cpp ``auto_disarm_check``)."""
 
 from __future__ import annotations
 
@@ -14,24 +17,30 @@ GUIDED = 4
 
 class ArduPilotAdapter(Autopilot):
     name = "ardupilot"
+    mav_autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+    async def set_guided(self) -> None:
+        link = self.link
+        if self.state.custom_mode != GUIDED:
+            await link.command(M.MAV_CMD_DO_SET_MODE,
+                               (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED))
+        await link.wait_for("GUIDED mode", lambda s: s.custom_mode == GUIDED, 5.0)
 
     async def takeoff(self, alt_m: float) -> None:
-        link = self.link
-        await link.command(M.MAV_CMD_DO_SET_MODE, (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED))
-        await link.wait_for("GUIDED mode", lambda s: s.custom_mode == GUIDED, 5.0)
-        await link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1,))
-        await link.command(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, alt_m))
-        await self.wait_altitude(alt_m, self.timeout_s)
+        # GUIDED first: ArduCopter's pre-arm checks depend on the mode (GUIDED needs a
+        # position estimate: AP_Arming_Copter::mandatory_gps_checks)
+        await self.set_guided()
+        armed_at = await self.arm_when_ready()
+        await self.link.command(M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, alt_m))
+        await self.home_after_arming(armed_at)
+        await self.wait_altitude(alt_m, max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         """Already in GUIDED: setpoints are flown as they arrive."""
 
     async def resume_control(self) -> None:
         """GUIDED again if a failsafe (or a pilot) changed the mode while we were away."""
-        if self.state.custom_mode != GUIDED:
-            await self.link.command(M.MAV_CMD_DO_SET_MODE,
-                                    (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED))
-            await self.link.wait_for("GUIDED mode", lambda s: s.custom_mode == GUIDED, 5.0)
+        await self.set_guided()
 
     def in_control(self, s: VehicleTelemetry) -> bool:
         return s.armed and s.custom_mode == GUIDED

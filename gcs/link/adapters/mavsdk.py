@@ -37,6 +37,8 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from gcs.clock import with_deadline
 from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.adapters.mavsdk_bridge import MavsdkBridge
+from gcs.link.adapters.px4 import Px4Adapter
+from gcs.link.codec import M
 from gcs.link.telemetry import VehicleTelemetry
 from gcs.link.vehicle import LinkTimeout, VehicleLink
 
@@ -65,10 +67,11 @@ def adapter_error(action: str, e: Exception) -> AdapterError:
 
 class MavsdkAdapter(Autopilot):
     name = "mavsdk"
+    mav_autopilot = M.MAV_AUTOPILOT_PX4
 
-    def __init__(self, link: VehicleLink, *, min_battery: float = 0.3,
-                 timeout_s: float = 30.0, discovery_timeout_s: float = 20.0) -> None:
-        super().__init__(link, min_battery=min_battery, timeout_s=timeout_s)
+    def __init__(self, link: VehicleLink, *, discovery_timeout_s: float = 20.0,
+                 **kw: float) -> None:
+        super().__init__(link, **kw)
         self.discovery_timeout_s = discovery_timeout_s
         self.bridge = MavsdkBridge(link)
         self.view = MavsdkView()
@@ -129,12 +132,17 @@ class MavsdkAdapter(Autopilot):
         return self.view
 
     # ----- the flight ------------------------------------------------------------
+    async def arm_once(self) -> None:
+        await self._call("arm", self._action.arm)
+
     async def takeoff(self, alt_m: float) -> None:
         action = self._action
         await self._call("set takeoff altitude", action.set_takeoff_altitude, float(alt_m))
-        await self._call("arm", action.arm)
+        await Px4Adapter.set_hold(self)  # armable without RC (see gcs.link.adapters.px4)
+        armed_at = await self.arm_when_ready()
+        await self.home_after_arming(armed_at)
         await self._call("takeoff", action.takeoff)
-        await self.wait_altitude(alt_m, self.timeout_s)
+        await self.wait_altitude(alt_m, max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         clock = self.link.clock

@@ -1,5 +1,13 @@
-"""PX4: arm, NAV_TAKEOFF to an AMSL altitude, then OFFBOARD once setpoints have
-streamed for more than one second (PX4 refuses OFFBOARD without a live stream).
+"""PX4: Hold (AUTO.LOITER), arm once the pre-arm checks pass, NAV_TAKEOFF to an AMSL
+altitude (PX4/PX4-Autopilot src/modules/navigator/navigator_main.cpp: param7 is AMSL),
+then OFFBOARD once setpoints have streamed for more than one second.
+
+Hold first: without RC, Position mode is not armable (commander
+HealthAndArmingChecks/checks/modeCheck.cpp) and PX4 answers the arm with
+TEMPORARILY_REJECTED. The takeoff altitude is taken from the home PX4 sets at arming
+(Commander::arm). PX4 itself accepts OFFBOARD once one setpoint is newer than
+COM_OF_LOSS_T (offboardCheck.cpp); the stream runs longer first, as PX4's offboard
+documentation asks.
 
 custom_mode = main << 16 | sub << 24 (main 3 POSCTL, 4 AUTO, 6 OFFBOARD; AUTO sub
 2 TAKEOFF, 3 LOITER, 4 MISSION, 5 RTL, 6 LAND).
@@ -15,7 +23,8 @@ from gcs.link.telemetry import VehicleTelemetry
 MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
               7: "STABILIZED"}
 AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
-MAIN_OFFBOARD = 6
+MAIN_AUTO, MAIN_OFFBOARD = 4, 6
+SUB_LOITER = 3
 STREAM_BEFORE_OFFBOARD_S = 1.2
 
 
@@ -27,14 +36,24 @@ def px4_mode_name(custom_mode: int) -> str:
 
 class Px4Adapter(Autopilot):
     name = "px4"
+    mav_autopilot = M.MAV_AUTOPILOT_PX4
+
+    async def set_hold(self) -> None:
+        link = self.link
+        hold = MAIN_AUTO << 16 | SUB_LOITER << 24
+        if self.state.custom_mode & 0xFFFF0000 != hold:
+            await link.command(M.MAV_CMD_DO_SET_MODE,
+                               (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_AUTO, SUB_LOITER))
 
     async def takeoff(self, alt_m: float) -> None:
         link = self.link
-        await link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1,))
+        await self.set_hold()
+        armed_at = await self.arm_when_ready()
+        await self.home_after_arming(armed_at)
         await link.command(M.MAV_CMD_NAV_TAKEOFF,
                            (-1, 0, 0, float("nan"), float("nan"), float("nan"),
                             self.home_amsl_m() + alt_m))
-        await self.wait_altitude(alt_m, self.timeout_s)
+        await self.wait_altitude(alt_m, max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         link = self.link
