@@ -2,7 +2,8 @@
 
 Operator-facing errors (bad mission or scene files, bad flags) are one line on
 stderr and exit code 2; a peer bus that cannot open (no router, credentials refused)
-is one line and exit code 1. No traceback reaches an operator.
+or a vehicle that did not take a signing key (``gcs signing provision``) is one line
+and exit code 1. No traceback reaches an operator.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from gcs import signing_cli
 from gcs.clock import perf_timer
 from gcs.journal import JournalError
 from gcs.memory import tune_allocator
@@ -46,10 +48,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (MissionFileError, SceneFileError, GeneratorParamError, UsageError,
-            RunUsageError, MonitorUsageError, JournalError) as exc:
+            RunUsageError, MonitorUsageError, JournalError,
+            signing_cli.SigningUsageError) as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except PeerBusError as exc:  # not bad input: the network refused (exit 1)
+    except (PeerBusError, signing_cli.SigningFailed) as exc:  # not bad input: the network
+        # or the vehicle refused (exit 1)
         print(f"gcs: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -109,6 +113,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--duration", type=float, help="stop after this many seconds")
     m.set_defaults(func=cmd_monitor)
     scene_cli.add_parser(sub)
+    signing_cli.add_parser(sub)
     return p
 
 
