@@ -261,7 +261,7 @@ class TcpTransport:
     connected, or while more than ``TCP_MAX_BUFFER`` bytes were still unsent); ``errors``
     is their sum without ``connects``. ``last_error`` is the latest reason, for messages.
     A frame cut off by a dropped connection is left to the stream decoder, which counts
-    it malformed and finds the next frame.
+    it malformed (the frame after it may go with it, as after any junk in a stream).
     """
 
     datagrams = False
@@ -288,9 +288,6 @@ class TcpTransport:
     async def open(self) -> TcpTransport:
         self._task = asyncio.ensure_future(self._run())
         return self
-
-    async def wait_connected(self) -> None:
-        await self.connected.wait()
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()

@@ -90,7 +90,7 @@ def test_messages_flow_both_ways_over_tcp():
         conn.register(1, got.append)
         try:
             assert isinstance(conn.transport, TcpTransport)
-            await asyncio.wait_for(conn.transport.wait_connected(), WAIT_S)
+            await asyncio.wait_for(conn.transport.connected.wait(), WAIT_S)
             await until(lambda: server.writers, "the server sees the client")
             server.send(server.frame(HEARTBEAT) + server.frame(HEARTBEAT))
             await until(lambda: len(got) == 2, "two heartbeats at the ground")
@@ -157,7 +157,7 @@ def test_connection_attempts_repeat_on_the_injected_clock_until_the_server_is_up
             await settle(50)
             assert t.connects == 0  # the next attempt waits for the clock, not the loop
             clock.advance(0.5)
-            await asyncio.wait_for(t.wait_connected(), WAIT_S)
+            await asyncio.wait_for(t.connected.wait(), WAIT_S)
             assert t.connects == 1 and t.connect_failures == 1
             await until(lambda: server.writers, "the server sees the client")
             server.send(server.frame(HEARTBEAT))
