@@ -19,8 +19,11 @@
   types cannot be carried in the float and are refused.
 - One request per parameter name is in flight at a time; others wait their turn.
 
-The link hands every PARAM_VALUE of its vehicle to :meth:`ParamClient.on_param_value`
-(in ``VehicleLink.handle``: ``elif kind == "PARAM_VALUE": self.params.on_param_value(msg)``).
+A :class:`~gcs.link.vehicle.VehicleLink` is to own one (``self.params =
+ParamClient.for_link(self)``) and hand it every PARAM_VALUE of its vehicle (in
+``handle``, before the camera branch: ``elif kind == "PARAM_VALUE":
+self.params.on_param_value(msg)``); PARAM_VALUEs from other components are counted in
+``unmatched`` and change nothing.
 """
 
 from __future__ import annotations
