@@ -193,6 +193,8 @@ class Agent:
             else:
                 s = await self.ap.preflight()
                 self.frame = self._frame(s)
+                if self.cfg.rtl_alt_m is not None:
+                    await self.ap.set_return_altitude(self.cfg.rtl_alt_m)
                 rec.phase = "takeoff"
                 self.has_flown = True
                 await self.ap.takeoff(self.cfg.search_alt_m)
@@ -302,6 +304,8 @@ class Agent:
             if frac is not None and frac < self.ap.min_battery:
                 raise StayedHome(f"stayed home: landed with battery {frac:.0%}, "
                                  f"below the mission's minimum {self.ap.min_battery:.0%}")
+            if cfg.rtl_alt_m is not None:
+                await self.ap.set_return_altitude(cfg.rtl_alt_m)
             self.record.phase = "takeoff"
             self.has_flown = True
             await self.ap.takeoff(cfg.search_alt_m)

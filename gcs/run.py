@@ -294,7 +294,8 @@ class MissionRunner:
             text = grounds[v.id]
             shared = v.connection is not None and text in result.connections
             conn = result.connections[text] if shared else await MavConnection(
-                text, signer=self._signer(v, len(result.connections) + 1)).open()
+                text, signer=self._signer(v, len(result.connections) + 1),
+                clock=self.clock).open()
             result.connections[text if v.connection else f"{text}#{v.id}"] = conn
             tlog = TlogWriter(self.out_dir / f"vehicle{v.id}.tlog", now=self.clock.now,
                               epoch_s=epoch, append=resume is not None)

@@ -441,6 +441,12 @@ CASES = [
       "prior", "expected values >= 0"),
     C("run-connection", "gcs", run_sim(("id = 2", 'id = 2\nconnection = "tcp:127.0.0.1:5760"')),
       "m.toml", "vehicles[1].connection", "udp"),
+    C("tcp-connection-without-port", "gcs",
+      simulate(("id = 2", 'id = 2\nconnection = "tcp:localhost"')),
+      "m.toml", "vehicles[1].connection", "expected tcp:HOST:PORT, got 'tcp:localhost'"),
+    C("serial-connection-bad-baud", "gcs",
+      simulate(("id = 2", 'id = 2\nconnection = "/dev/ttyUSB0,fast"')),
+      "m.toml", "vehicles[1].connection", "expected DEVICE,BAUD with a baud rate"),
     C("run-sim-params-string", "gcs", run_sim(("id = 2", 'id = 2\nsim_params = { X = "1" }')),
       "m.toml", "vehicles[1].sim_params", "expected a table of NAME = number"),
     C("agent-setpoint-hz", "gcs", agent(("[[vehicles]]", "[run]\nsetpoint_hz = 1e9\n\n"

@@ -87,3 +87,40 @@ def test_agrees_with_vehicle_sim_frames():
     theirs = SimOrigin(lat_deg=ours.lat_deg, lon_deg=ours.lon_deg, alt_m=ours.alt_m)
     for p in [(0.0, 0.0, 0.0), (119.5, 89.5, 2.6), (-30.0, 400.0, 10.0)]:
         assert ours.enu_to_wgs84(*p) == pytest.approx(theirs.enu_to_wgs84(*p), abs=1e-9)
+
+
+def test_a_frame_placed_by_home_puts_altitudes_above_home_not_the_ekf_origin():
+    """HOME_POSITION gives home's WGS84 position and its place in the local frame (home
+    0.67 m below the EKF origin here, as measured on PX4 SITL): 15 m above home is local
+    z = home_z - 15, and back again."""
+    from gcs.geo import LocalFrame
+
+    geo = GeoOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)
+    home = geo.enu_to_wgs84(20.0, 2.5, 2.5)  # home 2.5 m above the scene origin
+    f = LocalFrame.from_home(geo, home, (3.0, -1.0, 0.67))
+    assert f.home_u_m == pytest.approx(2.5)
+    x, y, z = f.scene_to_ned(20.0, 2.5, f.home_u_m + 15.0)
+    assert (x, y, z) == pytest.approx((3.0, -1.0, 0.67 - 15.0))
+    e, n, u = f.ned_to_scene(x, y, z)
+    assert (e, n, u - f.home_u_m) == pytest.approx((20.0, 2.5, 15.0))
+
+
+def test_the_vehicle_clock_check_warns_once_when_the_speedup_is_wrong():
+    from gcs.link.timecheck import ClockRatio
+
+    right, wrong = ClockRatio(), ClockRatio()
+    for k in range(40):  # 40 s of mission time: one vehicle at pace, one at a tenth
+        assert right.update(float(k), 100.0 + k) is None
+        warning = wrong.update(float(k), 100.0 + 0.1 * k)
+        if k < 20:
+            assert warning is None
+        elif k == 20:
+            assert warning.startswith("its clock runs at 0.10x the mission clock")
+            assert "--speedup" in warning
+        else:
+            assert warning is None  # once
+    assert right.ratio == pytest.approx(1.0) and wrong.ratio == pytest.approx(0.1)
+    rebooted = ClockRatio()
+    rebooted.update(0.0, 500.0)
+    rebooted.update(5.0, 1.0)  # boot time went back: a reboot, measured afresh
+    assert rebooted.first == (5.0, 1.0)

@@ -17,6 +17,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from gcs.clock import Clock
 from gcs.link.codec import M, StreamDecoder, decode_datagram
 from gcs.link.signing import LinkSigner, Verdict
 from gcs.link.transport import open_transport
@@ -38,16 +39,19 @@ class LinkCounters:
 
 
 class MavConnection:
-    def __init__(self, text: str, *, signer: LinkSigner | None = None) -> None:
+    def __init__(self, text: str, *, signer: LinkSigner | None = None,
+                 clock: Clock | None = None) -> None:
         self.text = text
         self.signer = signer
+        #: paces a TCP connection's reconnection (None: the wall clock)
+        self.clock = clock
         self.counters = LinkCounters()
         self._handlers: dict[int, Handler] = {}
         self._stream = StreamDecoder()
         self.transport = None
 
     async def open(self) -> MavConnection:
-        self.transport = await open_transport(self.text, self.receive)
+        self.transport = await open_transport(self.text, self.receive, clock=self.clock)
         return self
 
     def register(self, sysid: int, handler: Handler) -> None:

@@ -19,10 +19,8 @@
   types cannot be carried in the float and are refused.
 - One request per parameter name is in flight at a time; others wait their turn.
 
-A :class:`~gcs.link.vehicle.VehicleLink` is to own one (``self.params =
-ParamClient.for_link(self)``) and hand it every PARAM_VALUE of its vehicle (in
-``handle``, before the camera branch: ``elif kind == "PARAM_VALUE":
-self.params.on_param_value(msg)``); PARAM_VALUEs from other components are counted in
+Every :class:`~gcs.link.vehicle.VehicleLink` owns one (``link.params``) and hands it
+every PARAM_VALUE of its vehicle; PARAM_VALUEs from other components are counted in
 ``unmatched`` and change nothing.
 """
 

@@ -26,6 +26,7 @@ from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
 from gcs.link.detections import Detection, DetectorStats, parse_detection
+from gcs.link.params import ParamClient
 from gcs.link.signing import strip_signature
 from gcs.link.telemetry import AUTOPILOT_COMPONENT, VehicleTelemetry, plausible, update
 from gcs.link.tlog import TlogWriter
@@ -71,6 +72,7 @@ class VehicleLink:
         self.stats = VehicleLinkStats()
         self.commands = CommandSender(target_system=sysid, own_system=gcs_sysid, clock=clock,
                                       send=self.send)
+        self.params = ParamClient.for_link(self)
         self.detector = DetectorStats()
         self.detections: asyncio.Queue[Detection] = asyncio.Queue()
         #: the system's other components heard: component id -> (MAV_TYPE, MAV_AUTOPILOT)
@@ -130,6 +132,8 @@ class VehicleLink:
         kind = msg.get_type()
         if kind == "COMMAND_ACK":
             self.commands.on_ack(msg)
+        elif kind == "PARAM_VALUE":
+            self.params.on_param_value(msg)
         elif msg.get_srcComponent() == AUTOPILOT_COMPONENT:
             self.state = update(self.state, msg, self.clock.now())
             self._changed.set()

@@ -209,10 +209,10 @@ def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict
     if "connection" in table:
         text = string_field(path, f"{prefix}.connection", table["connection"],
                             "a connection string such as udpin:0.0.0.0:14541")
-        from gcs.link.transport import ConnectionStringError, parse_udp
+        from gcs.link.transport import ConnectionStringError, parse_connection
 
         try:
-            parse_udp(text)
+            parse_connection(text)
         except ConnectionStringError as e:
             raise MissionFileError(path, f"{prefix}.connection", str(e)) from None
         out["connection"] = text

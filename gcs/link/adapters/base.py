@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 
 from gcs.link.codec import M
 from gcs.link.commands import RESULT_NAMES, CommandError, CommandRejected
+from gcs.link.params import ParamError
 from gcs.link.streams import request_streams
 from gcs.link.telemetry import VehicleTelemetry
 from gcs.link.vehicle import LinkTimeout, VehicleLink
@@ -151,7 +152,7 @@ class Autopilot:
         local position) again every NUDGE_S: PX4 sends the origin only when it changes,
         ArduPilot home only when it is set or at the requested rate."""
         def ready(s: VehicleTelemetry) -> bool:
-            fresh = after_s is None or (s.home_t_s is not None and s.home_t_s > after_s)
+            fresh = after_s is None or (s.home_t_s is not None and s.home_t_s >= after_s)
             return fresh and frame_known(s)
 
         ids = [M.MAVLINK_MSG_ID_HOME_POSITION]
@@ -176,6 +177,16 @@ class Autopilot:
                 with contextlib.suppress(CommandError):
                     await link.command(M.MAV_CMD_REQUEST_MESSAGE, (msg_id,), timeout_s=0.5,
                                        attempts=1)
+
+    async def set_return_altitude(self, alt_m: float) -> None:
+        """The vehicle's RTL altitude (metres above home: ArduPilot RTL_ALT in cm, PX4
+        RTL_RETURN_ALT), so vehicles returning at once do not share an altitude; a vehicle
+        that does not take it is not flown (PreflightError)."""
+        try:
+            await self.link.params.set_rtl_altitude_m(alt_m)
+        except ParamError as e:
+            raise PreflightError(self.link.sysid, f"return altitude {alt_m:g} m not set: "
+                                                  f"{e.name}: {e.reason}") from None
 
     # ----- arming ---------------------------------------------------------------------
     async def arm_once(self) -> None:
