@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from gcs import sitl_cli
 from gcs.clock import perf_timer
 from gcs.journal import JournalError
 from gcs.memory import tune_allocator
@@ -109,6 +110,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--duration", type=float, help="stop after this many seconds")
     m.set_defaults(func=cmd_monitor)
     scene_cli.add_parser(sub)
+    sitl_cli.add_parser(sub)
     return p
 
 
