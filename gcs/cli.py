@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from gcs import signing_cli
+from gcs import signing_cli, sitl_cli
 from gcs.clock import perf_timer
 from gcs.journal import JournalError
 from gcs.memory import tune_allocator
@@ -121,6 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     m.set_defaults(func=cmd_monitor)
     scene_cli.add_parser(sub)
     signing_cli.add_parser(sub)
+    sitl_cli.add_parser(sub)
     return p
 
 
