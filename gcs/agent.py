@@ -35,6 +35,8 @@ from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.codec import M
 from gcs.link.commands import CommandRejected
 from gcs.link.detections import Detection
+from gcs.link.provision import provision_signing
+from gcs.link.signing import SigningKey, TimestampStore
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
 from gcs.planner.base import VehicleState
@@ -176,6 +178,9 @@ class Agent:
         self.resuming = False
         #: the vehicle took off in this mission (a takeoff after a landing is a relaunch)
         self.has_flown = False
+        #: (key, timestamps, link id) to put on the vehicle with SETUP_SIGNING before
+        #: preflight (run.provision_signing; gcs.link.provision), or None
+        self.provision: tuple[SigningKey, TimestampStore, int] | None = None
         #: called with (agent, detection, detector report) for every new detection
         self.on_detection: Callable[[Agent, OwnDetection, Detection], None] | None = None
 
@@ -187,6 +192,11 @@ class Agent:
         stream = None
         try:
             await self.ap.start()
+            if self.provision is not None:
+                rec.phase = "signing"
+                key, stamps, link_id = self.provision
+                await provision_signing(self.ap.link, key, stamps, timeout_s=self.ap.timeout_s,
+                                        link_id=min(link_id, 255))
             rec.phase = "preflight"
             if self.resuming:
                 stream = await self._reenter()

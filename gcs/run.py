@@ -44,7 +44,13 @@ from gcs.journal import JOURNAL_NAME, JournalWriter
 from gcs.link.adapters import make_adapter
 from gcs.link.connection import MavConnection
 from gcs.link.detections import Detection
-from gcs.link.signing import LinkSigner, SigningKeyError, TimestampStore, load_key
+from gcs.link.signing import (
+    LinkSigner,
+    SigningKey,
+    SigningKeyError,
+    TimestampStore,
+    load_key,
+)
 from gcs.link.timecheck import ClockRatio
 from gcs.link.tlog import TlogWriter
 from gcs.link.transport import parse_udp
@@ -328,6 +334,10 @@ class MissionRunner:
             result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
                                        bus=self._buses[v.id], clock=self.clock,
                                        target_key=key, coverage=coverage, envelope=envelope))
+            if m.run.provision_signing:
+                key_file_key = self._key(v)
+                if key_file_key is not None:
+                    result.agents[-1].provision = (*key_file_key, len(result.connections))
             if resume is not None:
                 restore_agent(result.agents[-1], link, resume)
             self.recorder.watch(result.agents[-1], link)
@@ -353,8 +363,17 @@ class MissionRunner:
         rec.snapshot("resume")
 
     def _signer(self, v, link_id: int) -> LinkSigner | None:
-        """The signer of a vehicle's connection (None without a key); key or timestamp
-        trouble is a one-line mission error naming the field, never showing the key."""
+        """The signer of a vehicle's connection (None without a key, or while the key is
+        still to be provisioned: the agent then switches it on, gcs.link.provision)."""
+        found = self._key(v)
+        if found is None or self.mission.run.provision_signing:
+            return None
+        key, stamps = found
+        return LinkSigner(key, stamps, link_id=min(link_id, 255))
+
+    def _key(self, v) -> tuple[SigningKey, TimestampStore] | None:
+        """The vehicle's signing key and its timestamp state (None without a key); key or
+        timestamp trouble is a one-line mission error naming the field, never the key."""
         key_file = vehicle_key_file(self.mission.run, v)
         if key_file is None:
             return None
@@ -369,7 +388,7 @@ class MissionRunner:
                 self._stamps[where] = TimestampStore.beside(key_file, unix_now=unix_time_s)
         except SigningKeyError as e:
             raise MissionFileError(self.mission.path, field, str(e)) from None
-        return LinkSigner(key, self._stamps[where], link_id=min(link_id, 255))
+        return key, self._stamps[where]
 
     def _peers_elsewhere(self) -> bool:
         """Whether some of the fleet is flown by other processes (``gcs agent``)."""

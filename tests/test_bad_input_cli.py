@@ -355,6 +355,13 @@ CASES = [
     C("relaunch-not-bool", "gcs", simulate(("[[vehicles]]", "[run]\nrelaunch_after_failsafe = 1"
                                             "\n\n[[vehicles]]")),
       "m.toml", "run.relaunch_after_failsafe", "expected true or false, got 1"),
+    C("provision-signing-not-bool", "gcs",
+      simulate(("[[vehicles]]", '[run]\nprovision_signing = "yes"\n\n[[vehicles]]')),
+      "m.toml", "run.provision_signing", 'expected true or false, got "yes"'),
+    C("provision-signing-without-key", "gcs",
+      simulate(("[[vehicles]]", "[run]\nprovision_signing = true\n\n[[vehicles]]")),
+      "m.toml", "run.provision_signing", "expected a signing key for every vehicle, but "
+      "vehicles[0] has none"),
     C("rtl-step-too-big", "gcs", simulate(("[[vehicles]]", "[run]\nrtl_alt_step_m = 50\n\n"
                                            "[[vehicles]]")),
       "m.toml", "run.rtl_alt_step_m", "expected a number of metres from 0 to 20, got 50"),

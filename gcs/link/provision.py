@@ -9,12 +9,12 @@ an initial timestamp in 10 µs ticks since 2015-01-01):
   every link at once. Nothing is sent back. An all-zero key with timestamp 0 turns
   signing off. Once on, unsigned frames are dropped on every channel except channel 0
   (SERIAL0, USB), and RADIO_STATUS is always accepted.
-- PX4 handles it from PX4-Autopilot#25284 (merged in 2026; its message-signing
-  documentation for main and v1.18 keeps the key on the SD card, takes a first key on any
-  link, and turns signing off only by a SETUP_SIGNING signed with the current key; some
-  versions document a ``MAV_SIGN_CFG`` parameter as well). Older PX4 ignores it. So this
-  module does not decide by the autopilot: it checks, and a PX4 that did not take the
-  key gets that hint in the error.
+- PX4 at the commit this project is tested against (PX4/PX4-Autopilot 02e73e3b, March
+  2026) has no MAVLink signing: no SETUP_SIGNING handler in src/modules/mavlink, no
+  signing parameter, every frame accepted unsigned and nothing signed. Signing came to
+  PX4 later (PX4-Autopilot#25284, with its own key storage and rules). So this module
+  does not decide by the autopilot: it checks, and a PX4 that did not take the key gets
+  that hint in the error.
 
 :func:`provision_signing`:
 
@@ -50,8 +50,9 @@ from gcs.link.vehicle import LinkTimeout, VehicleLink
 
 COPY_GAP_S = 0.1
 COMMAND_TIMEOUT_S = 0.5
-PX4_HINT = ("PX4 handles SETUP_SIGNING only with PX4-Autopilot#25284 (2026) or later, and "
-            "some versions also need MAV_SIGN_CFG; see your release's message signing page")
+PX4_HINT = ("PX4 without MAVLink signing support (the PX4 SITL tested here has none) ignores "
+            "SETUP_SIGNING; signing needs a PX4 with PX4-Autopilot#25284, see its release's "
+            "message signing page")
 
 
 class ProvisionError(Exception):

@@ -20,6 +20,8 @@ end_action = "rtl"                      # or "land"
 min_battery = 0.3                       # preflight: refuse below this charge fraction
 signing_key_file = "fleet.key"          # MAVLink 2 signing key of every vehicle (64 hex
                                         # characters; relative to the mission file)
+provision_signing = false               # put the key on each vehicle with SETUP_SIGNING
+                                        # before preflight (one vehicle per connection)
 snapshot_period_s = 10.0                # journal: belief snapshot every this much mission time
 
 [[vehicles]]
@@ -55,7 +57,8 @@ END_ACTIONS = ("rtl", "land")
 DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 RUN_KEYS = ("search_alt_m", "rtl_alt_m", "rtl_alt_step_m", "relaunch_after_failsafe",
             "preflight_timeout_s", "arm_timeout_s", "setpoint_hz", "belief_epsilon",
-            "end_action", "min_battery", "signing_key_file", "snapshot_period_s")
+            "end_action", "min_battery", "signing_key_file", "provision_signing",
+            "snapshot_period_s")
 #: keys of earlier versions, and what replaced them
 RETIRED_RUN_KEYS = {
     "camera_fov_deg": "the search altitude is run.search_alt_m and the detector's footprint "
@@ -88,6 +91,8 @@ class RunSpec:
     min_battery: float = 0.3
     #: MAVLink 2 signing key of every vehicle without its own (None: no signing)
     signing_key_file: Path | None = None
+    #: put each vehicle's key on it with SETUP_SIGNING before preflight
+    provision_signing: bool = False
     #: the journal's belief snapshots (gcs.resume): this often, in mission seconds
     snapshot_period_s: float = 10.0
 
@@ -145,12 +150,12 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
     for key, (expected, ok) in checks.items():
         if key in table:
             kw[key] = number_field(path, f"run.{key}", table[key], expected, ok)
-    if "relaunch_after_failsafe" in table:
-        v = table["relaunch_after_failsafe"]
-        if not isinstance(v, bool):
-            raise MissionFileError(path, "run.relaunch_after_failsafe",
-                                   f"expected true or false, got {show(v)}")
-        kw["relaunch_after_failsafe"] = v
+    for key in ("relaunch_after_failsafe", "provision_signing"):
+        if key in table:
+            v = table[key]
+            if not isinstance(v, bool):
+                raise MissionFileError(path, f"run.{key}", f"expected true or false, got {show(v)}")
+            kw[key] = v
     if "end_action" in table:
         v = table["end_action"]
         if v not in END_ACTIONS:
@@ -182,11 +187,21 @@ def vehicle_key_file(run: RunSpec, vehicle: Any) -> Path | None:
 
 
 def check_shared_keys(path: Path, run: RunSpec, vehicles: Sequence[Any]) -> None:
-    """Vehicles on one connection share one signer, so they must share one key."""
+    """Vehicles on one connection share one signer, so they must share one key; keys are
+    provisioned one vehicle per connection, and only where every vehicle has one."""
     first: dict[str, tuple[int, Path | None]] = {}
     for k, v in enumerate(vehicles):
+        if run.provision_signing and vehicle_key_file(run, v) is None:
+            raise MissionFileError(path, "run.provision_signing",
+                                   f"expected a signing key for every vehicle, but vehicles[{k}]"
+                                   " has none (set run.signing_key_file or its own)")
         if v.connection is None:
             continue
+        if run.provision_signing and v.connection in first:
+            raise MissionFileError(path, f"vehicles[{k}].connection", (
+                f"shared with vehicles[{first[v.connection][0]}]: run.provision_signing puts "
+                "a key on one vehicle per connection; provision shared links one vehicle at "
+                "a time with gcs signing provision"))
         key = vehicle_key_file(run, v)
         j, other = first.setdefault(v.connection, (k, key))
         if j != k and (None if other is None else other.resolve()) != (

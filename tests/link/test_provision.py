@@ -112,7 +112,7 @@ def test_a_vehicle_that_ignores_setup_signing_fails_with_one_line_and_a_px4_hint
         link, text = asyncio.run(main(v))
     assert text.startswith(f"vehicle 1: signing: the vehicle did not take key {key.key_id}: "
                            "no frame signed with it within 1.5 s of SETUP_SIGNING (only ")
-    assert " unsigned)" in text and "PX4 handles SETUP_SIGNING only with" in text
+    assert " unsigned)" in text and "PX4 without MAVLink signing support" in text
     assert "\n" not in text and key.secret.hex() not in text
     assert len(v.of_type("SETUP_SIGNING")) == 3
     assert link.conn.signer is None  # put back: the link goes on unsigned
