@@ -80,7 +80,7 @@ class CameraComponent:
             boot_ms(t_s), b"vehicle_sim".ljust(32, b"\0"), b"footprint".ljust(32, b"\0"), 0,
             float("nan"), float("nan"), float("nan"), 0, 0, 0, 0, 0, b"")
 
-    def handle(self, msg, t_s: float) -> None:
+    def handle(self, msg, t_s: float, channel=None) -> None:
         if msg.get_type() not in ("COMMAND_LONG", "COMMAND_INT"):
             return
         result, out = self._command(msg, t_s)

@@ -62,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     a("--signing-key-file", type=str, default=None, metavar="PATH",
       help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
            "commands; timestamps are kept in PATH.timestamp")
+    a("--origin-offset", type=str, default="0,0,0", metavar="N,E,D",
+      help="the EKF origin relative to the start point (home), NED metres: local positions "
+           "are relative to it (D < 0: the origin is above home)")
+    a("--mavlink-mode", type=str, default="normal",
+      help="px4: the ground link's stream set, normal or onboard")
+    a("--no-camera", action="store_true", help="no simulated camera even with --scene")
     a("--link-outage", action="append", default=[], metavar="START:DURATION",
       help="fault injection: the radio link is dead (nothing sent, nothing received) for "
            "DURATION seconds from START seconds of simulated time (repeatable)")
@@ -147,11 +153,21 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
     gust = _float("--gust", args.gust, lo=0.0, hi=50.0, what="m/s >= 0")
     fov = _float("--fov", args.fov, lo=0.0, hi=179.0, strict_lo=True, what="degrees in (0, 179]")
     params = _params(args.param, profile)
+    origin = tuple(_floats("--origin-offset", args.origin_offset, 3, "N,E,D in metres"))
+    if any(abs(v) > 10000 for v in origin):
+        raise CliError("--origin-offset",
+                       f"expected metres within 10 km, got {args.origin_offset!r}")
+    mode = args.mavlink_mode
+    if mode not in ("normal", "onboard"):
+        raise CliError("--mavlink-mode", f"expected normal or onboard, got {mode!r}")
+    if mode != "normal" and profile != "px4":
+        raise CliError("--mavlink-mode", "only with --profile px4 (ArduPilot has stream rates)")
     vehicles = []
     for k in range(count):
         vc = VehicleConfig(sysid=sysid + k, profile=profile, geo=geo, start_xy_m=starts[k],
                            seed=seed, gps_noise_m=noise, wind_ne_mps=wind, gust_sd_mps=gust,
-                           fov_deg=fov, params=params)
+                           fov_deg=fov, params=params, origin_offset_ned_m=origin,
+                           mavlink_mode=mode, camera=not args.no_camera)
         vehicles.append(vc)
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]

@@ -93,7 +93,8 @@ async def yield_to_loop(times: int = 4) -> None:
 
 
 def unix_time_s() -> float:
-    """Seconds since the Unix epoch: only for MAVLink signing timestamps (never pacing)."""
+    """Seconds since the Unix epoch: only for MAVLink signing timestamps and the start of
+    the simulated GPS clock (SYSTEM_TIME), never for pacing."""
     return time.time()
 
 

@@ -8,7 +8,11 @@ A repeat of an *accepted* command is not executed again: the original result is
 acknowledged again. A repeat of a refused command is simply tried again (the vehicle's
 state may have changed, and trying is harmless). Anything else (other parameters,
 another command in between with the same id, a confirmation that went back down, or a
-late arrival) is a new command and is executed.
+late arrival) is a new command and is executed. Queries (REQUEST_MESSAGE,
+GET_MESSAGE_INTERVAL, REQUEST_AUTOPILOT_CAPABILITIES) are always answered again.
+
+Neither autopilot has such a rule (PX4 and ArduPilot execute every COMMAND_LONG they
+receive); it is vehicle_sim's, so that a duplicated datagram never runs an action twice.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from vehicle_sim.camera_link import CameraComponent
 from vehicle_sim.clock import Clock
 from vehicle_sim.endpoint import VehicleEndpoint
 from vehicle_sim.scene import SceneTruth
@@ -46,6 +47,7 @@ class Running:
     vehicles: list[SimVehicle] = field(default_factory=list)
     endpoints: list[VehicleEndpoint] = field(default_factory=list)
     links: list[UdpLink] = field(default_factory=list)
+    cameras: list[CameraComponent] = field(default_factory=list)
     overruns: int = 0
     t_s: float = 0.0
 
@@ -62,7 +64,12 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
         for k, vc in enumerate(cfg.vehicles):
             link = state.links[0 if shared else k]
             v = SimVehicle(vc, cfg.scene)
-            ep = VehicleEndpoint(v, link.send, link_stats=link.stats)
+            camera = None
+            if v.camera is not None:
+                camera = CameraComponent(v, link.send)
+                state.cameras.append(camera)
+            ep = VehicleEndpoint(v, link.send, link_stats=link.stats, index=0,
+                                 mavlink_mode=vc.mavlink_mode, camera=camera)
             link.endpoints[v.sysid] = ep
             state.vehicles.append(v)
             state.endpoints.append(ep)
@@ -93,6 +100,8 @@ async def _loop(cfg: SimConfig, clock: Clock, stop: asyncio.Event, state: Runnin
         state.t_s = t_phys
         for ep in state.endpoints:
             ep.tick(t_phys)
+        for cam in state.cameras:
+            cam.tick(t_phys)
 
 
 class SimThread:

@@ -1,12 +1,16 @@
 """SET_POSITION_TARGET_* messages to :class:`RawTarget` in the local NED frame.
 
 A field is ignored when its ``type_mask`` bit is set or its value is NaN (PX4's
-convention). Frames: LOCAL_NED, LOCAL_OFFSET_NED (positions relative to the vehicle's
-current position) and, for the global message, GLOBAL_INT (AMSL) and
-GLOBAL_RELATIVE_ALT_INT (above home). Other frames are rejected (None), and so is a
-message with a used field that is infinite or beyond the plausible (a position more than
-``MAX_POS_M`` from home, a speed above ``MAX_VEL_MPS``, an acceleration above
-``MAX_ACC_MPS2``), or a latitude/longitude off the globe: garbage is never flown.
+convention). Frames: LOCAL_NED (positions relative to the EKF origin: ArduPilot
+ArduCopter/GCS_MAVLink_Copter.cpp handle_message_set_position_target_local_ned with
+mode_guided.cpp set_destination, Location::AltFrame::ABOVE_ORIGIN; PX4 mavlink_receiver.cpp
+handle_message_set_position_target_local_ned, the ekf2 local frame), LOCAL_OFFSET_NED
+(relative to the vehicle's current position) and, for the global message, GLOBAL_INT
+(AMSL) and GLOBAL_RELATIVE_ALT_INT (above home). The result is in the physics frame.
+Other frames are rejected (None), and so is a message with a used field that is
+infinite or beyond the plausible (a position more than ``MAX_POS_M`` from home, a speed
+above ``MAX_VEL_MPS``, an acceleration above ``MAX_ACC_MPS2``), or a latitude/longitude
+off the globe: garbage is never flown.
 """
 
 from __future__ import annotations
@@ -54,7 +58,10 @@ def _yaws(msg) -> tuple[float | None, float | None]:
     return yaw, rate
 
 
-def target_from_local(msg, pos_now_ned_m) -> RawTarget | None:
+def target_from_local(msg, pos_now_ned_m,
+                      origin_ned_m=(0.0, 0.0, 0.0)) -> RawTarget | None:
+    """A SET_POSITION_TARGET_LOCAL_NED in the physics frame (``origin_ned_m``: the EKF
+    origin there)."""
     mask = int(msg.type_mask)
     if msg.coordinate_frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
         return None
@@ -64,21 +71,24 @@ def target_from_local(msg, pos_now_ned_m) -> RawTarget | None:
         acc = _triple(mask, 6, (msg.afx, msg.afy, msg.afz))
     except _Absurd:
         return None
-    if msg.coordinate_frame == M.MAV_FRAME_LOCAL_OFFSET_NED:
-        pos = tuple(None if p is None else p + pos_now_ned_m[k] for k, p in enumerate(pos))
-        if not _plausible_pos(pos):
-            return None
+    base = pos_now_ned_m if msg.coordinate_frame == M.MAV_FRAME_LOCAL_OFFSET_NED else origin_ned_m
+    pos = tuple(None if p is None else p + base[k] for k, p in enumerate(pos))
+    if not _plausible_pos(pos):
+        return None
     yaw, rate = _yaws(msg)
     return RawTarget(type_mask=mask, pos_ned_m=pos, vel_ned_mps=vel, acc_ned_mps2=acc,
                      yaw_rad=yaw, yaw_rate_radps=rate)
 
 
-def target_from_global(msg, frame: LocalFrame) -> RawTarget | None:
+def target_from_global(msg, frame: LocalFrame, home_amsl_m: float | None = None
+                       ) -> RawTarget | None:
+    """A SET_POSITION_TARGET_GLOBAL_INT in the physics frame; relative altitudes are above
+    ``home_amsl_m`` (default: the start point's ground)."""
     mask = int(msg.type_mask)
     if msg.coordinate_frame == M.MAV_FRAME_GLOBAL_INT:
         base_alt_m = 0.0
     elif msg.coordinate_frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
-        base_alt_m = frame.home_wgs84[2]
+        base_alt_m = frame.home_wgs84[2] if home_amsl_m is None else home_amsl_m
     else:
         return None
     pos: tuple[float | None, float | None, float | None] = (None, None, None)

@@ -1,7 +1,8 @@
 """One simulated vehicle: body, battery, autopilot profile, camera, wind and GPS noise.
 
 :meth:`SimVehicle.step` advances everything by one physics tick of simulated time.
-The local NED origin is the vehicle's home: its start point in the scene.
+The physics frame is NED from the vehicle's start point in the scene (its ground at
+power-on); the autopilot's home and EKF origin are points in it (``profiles.base``).
 """
 
 from __future__ import annotations
@@ -33,7 +34,18 @@ class VehicleConfig:
     gust_sd_mps: float = 0.0
     fov_deg: float = 90.0
     camera_rate_hz: float = 10.0
+    #: whether the vehicle carries the simulated camera (it needs a scene too)
+    camera: bool = True
     params: dict[str, float] = field(default_factory=dict)
+    #: the EKF origin relative to the start point (home at power-on), NED metres: a
+    #: negative down component puts the origin above home (``--origin-offset``)
+    origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: PX4: the ground link's mavlink mode, "normal" or "onboard" (``--mavlink-mode``)
+    mavlink_mode: str = "normal"
+    #: the camera takes a photo every this many simulated seconds in the air (None: off)
+    photo_interval_s: float | None = None
+    #: Unix time at simulated time 0 (SYSTEM_TIME); None: the wall clock at creation
+    unix_start_s: float | None = None
 
 
 class SimVehicle:
@@ -49,13 +61,22 @@ class SimVehicle:
         profile = PROFILES[cfg.profile]
         self.autopilot: Autopilot = profile(
             body=self.body, battery=self.battery, fence_polygon_ned_m=self._fence_polygon(),
-            home_amsl_m=self.frame.home_wgs84[2],
+            start_amsl_m=self.frame.home_wgs84[2], origin_ned_m=cfg.origin_offset_ned_m,
+            measure=self.measured_pos_ned_m,
         )
+        if "MAV_SYSID" in self.autopilot.params.values:
+            self.autopilot.params.set("MAV_SYSID", cfg.sysid)
         for name, value in cfg.params.items():
             if not self.autopilot.params.set(name, value):
                 raise ValueError(f"parameter {name}={value}: unknown or out of range")
+        if cfg.unix_start_s is None:
+            from vehicle_sim.clock import unix_time_s
+
+            self.unix_start_s = unix_time_s()
+        else:
+            self.unix_start_s = cfg.unix_start_s
         self.camera: Camera | None = None
-        if scene is not None:
+        if scene is not None and cfg.camera:
             self.camera = Camera(targets_xy_m=scene.targets_xy_m, cell_m=scene.cell_m,
                                  fov_deg=cfg.fov_deg, ground_m=scene.ground_m)
         self.wind = Wind(mean_ne_mps=cfg.wind_ne_mps, gust_sd_mps=cfg.gust_sd_mps,

@@ -35,7 +35,8 @@ def test_set_message_interval_follows_simulated_time(start_sim):
     gaps = [b - a for a, b in zip([first.time_boot_ms] + stamps, stamps, strict=False)]
     assert all(480 <= g <= 520 for g in gaps), gaps  # 2 Hz of simulated time
     ack = c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HEARTBEAT, -1)
-    assert ack.result == M.MAV_RESULT_DENIED  # heartbeats cannot be switched off
+    # PX4 MavlinkReceiver::set_message_interval: HEARTBEAT's rate is fixed, FAILED
+    assert ack.result == M.MAV_RESULT_FAILED
     ack = c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -1)
     assert ack.result == M.MAV_RESULT_ACCEPTED
     c.drain()

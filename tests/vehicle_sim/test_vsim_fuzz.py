@@ -21,6 +21,7 @@ from functools import cache
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+from vsim_helpers import READY
 
 from vehicle_sim.endpoint import VehicleEndpoint
 from vehicle_sim.profiles.base import Mode
@@ -40,7 +41,9 @@ GCS = (255, 190)
 @cache
 def _flying(profile: str, sysid: int) -> SimVehicle:
     """A vehicle of ``profile`` hovering at 5 m in OFFBOARD (PX4) / GUIDED (ArduPilot)."""
-    v = SimVehicle(VehicleConfig(sysid=sysid, profile=profile, start_xy_m=(10.0 * sysid, 0.0)))
+    v = SimVehicle(VehicleConfig(sysid=sysid, profile=profile, start_xy_m=(10.0 * sysid, 0.0),
+                                 params=dict(READY)))
+    v.step(0.0, 0.0)
     ap, t = v.autopilot, 0.0
     hold = mavlink.MAVLink_set_position_target_local_ned_message(
         0, sysid, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000, 0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)

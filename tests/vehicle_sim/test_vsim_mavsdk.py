@@ -4,7 +4,7 @@ import asyncio
 import math
 
 import pytest
-from vsim_helpers import free_udp_ports
+from vsim_helpers import READY, free_udp_ports
 
 from vehicle_sim.clock import ScaledClock
 from vehicle_sim.runner import SimConfig, SimThread
@@ -55,20 +55,21 @@ async def fly(port: int) -> dict:
         await first(tel.subscribe_position_velocity_ned(),
                     lambda p: p.position.down_m < -2.8, 10.0)
         await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-        # let MAVSDK stream setpoints for 2 s of simulated time (20 position reports)
+        # let MAVSDK stream setpoints for 2 s of simulated time (two position reports at
+        # PX4's normal-mode 1 Hz); PX4 needs one newer than COM_OF_LOSS_T (offboardCheck.cpp)
         n = [0]
 
         def count(_p) -> bool:
             n[0] += 1
-            return n[0] >= 20
+            return n[0] >= 2
         await first(tel.subscribe_position_velocity_ned(), count, 10.0)
         await offboard.start()
         out["mode"] = await first(tel.subscribe_flight_mode(), lambda f: True, 5.0)
         out["offboard_enum"] = FlightMode.OFFBOARD
         await offboard.set_position_ned(PositionNedYaw(*GOAL, 0.0))
         await first(tel.subscribe_position_velocity_ned(), lambda p: dist(p, GOAL) < 0.5, 15.0)
-        # still within 0.5 m once settled (ten more reports)
-        n[0] = 10
+        # still within 0.5 m once settled (a report 1 s later)
+        n[0] = 1
         settled = await first(tel.subscribe_position_velocity_ned(), count, 5.0)
         out["settled_dist"] = dist(settled, GOAL)
         await offboard.stop()
@@ -81,7 +82,7 @@ async def fly(port: int) -> dict:
 
 def test_mavsdk_arms_takes_off_flies_offboard_lands_and_disarms():
     port = free_udp_ports(1)
-    cfg = SimConfig(vehicles=[VehicleConfig(sysid=1, profile="px4")],
+    cfg = SimConfig(vehicles=[VehicleConfig(sysid=1, profile="px4", params=dict(READY))],
                     conns=[ConnSpec(mode="udpout", host="127.0.0.1", port=port)])
     sim = SimThread(cfg, ScaledClock(SPEEDUP))
     try:

@@ -11,6 +11,8 @@ from vsim_helpers import (
     M,
     arm_and_takeoff_px4,
     latest_time_ms,
+    request_ap_streams,
+    request_rates,
     send_position,
     stream_for,
     wait_for,
@@ -26,12 +28,10 @@ def set_px4_offboard(c):
     return c.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
 
 
-def enter_px4_offboard(c, send, sim_s: float = 1.5, attempts: int = 3) -> None:
+def enter_px4_offboard(c, send, sim_s: float = 0.3, attempts: int = 3) -> None:
     """Stream setpoints for ``sim_s`` simulated seconds, then switch to OFFBOARD, where
-    that is a test's precondition, not what it tests (the stream rule has its own test).
-    The stream is timed in wall seconds at SPEEDUP, so a 0.1 s stall of this process
-    under CPU load is a 0.5 s gap for the vehicle, which restarts its stream (seen once
-    in CI): stream again and retry, as a ground station does, at most ``attempts``."""
+    that is a test's precondition, not what it tests (the entry rule has its own test).
+    Retried, as a ground station does, at most ``attempts`` times."""
     for _ in range(attempts):
         stream_for(c, sim_s / SPEEDUP, 5 * SPEEDUP, send)
         ack = set_px4_offboard(c)
@@ -40,28 +40,59 @@ def enter_px4_offboard(c, send, sim_s: float = 1.5, attempts: int = 3) -> None:
     assert ack.result == M.MAV_RESULT_ACCEPTED
 
 
-def test_px4_offboard_needs_a_setpoint_stream(start_sim):
+def test_px4_offboard_entry_needs_only_a_recent_setpoint(start_sim):
+    """UserModeIntention::change: disarmed, every mode change is accepted (always_allow);
+    armed, OFFBOARD must be able to run, which OffboardChecks::checkAndReport grants on
+    one setpoint newer than COM_OF_LOSS_T (no minimum stream length in the firmware)."""
     sim = start_sim(profile="px4", speedup=SPEEDUP)
     c = start_sim.client(sim.ports()[0])
     c.heartbeat_of(1)
-    assert set_px4_offboard(c).result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # 0.6 s of simulated streaming at 4 Hz: still too short
-    stream_for(c, 0.6 / SPEEDUP, 4 * SPEEDUP, lambda: send_position(c, 0, 0, -2))
-    assert set_px4_offboard(c).result == M.MAV_RESULT_TEMPORARILY_REJECTED
-    # more than 1 s at 4 Hz: accepted
-    stream_for(c, 1.0 / SPEEDUP, 4 * SPEEDUP, lambda: send_position(c, 0, 0, -2))
+    assert set_px4_offboard(c).result == M.MAV_RESULT_ACCEPTED  # disarmed, no stream
+    assert c.heartbeat_of(1).custom_mode == PX4_OFFBOARD
+    assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 3).result == M.MAV_RESULT_ACCEPTED
+    arm_and_takeoff_px4(c)
+    assert set_px4_offboard(c).result == M.MAV_RESULT_TEMPORARILY_REJECTED  # armed, none
+    send_position(c, 0, 0, -2.5)  # one setpoint, then at once
     assert set_px4_offboard(c).result == M.MAV_RESULT_ACCEPTED
     assert c.heartbeat_of(1).custom_mode == PX4_OFFBOARD
-    # a slow stream (1 Hz) never qualifies
-    sim2 = start_sim(profile="px4", speedup=SPEEDUP)
-    c2 = start_sim.client(sim2.ports()[0])
-    stream_for(c2, 3.0 / SPEEDUP, 1 * SPEEDUP, lambda: send_position(c2, 0, 0, -2))
-    assert set_px4_offboard(c2).result == M.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def test_px4_offboard_entry_refused_once_the_setpoint_is_older_than_com_of_loss_t(start_sim):
+    sim = start_sim(profile="px4", speedup=SPEEDUP, params={"COM_OF_LOSS_T": 2.0})
+    c = start_sim.client(sim.ports()[0])
+    request_rates(c)
+    arm_and_takeoff_px4(c)
+    send_position(c, 0, 0, -2.5)
+    t0 = latest_time_ms(c)
+    wait_for(c, lambda p: p.time_boot_ms > t0 + 2500, "2.5 s", 3.0, "LOCAL_POSITION_NED")
+    assert set_px4_offboard(c).result == M.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def test_px4_offboard_loss_without_rc_returns_and_comes_back_when_setpoints_resume(start_sim):
+    """Failsafe::checkModeFallback: COM_OBL_RC_ACT 0 (position) needs RC, so NAV_RCL_ACT
+    (default 2, Return) is used, at once (cannotBeDeferred), "Failsafe activated"; the
+    condition clears when setpoints are back, and the vehicle is in OFFBOARD again."""
+    sim = start_sim(profile="px4", speedup=SPEEDUP)
+    c = start_sim.client(sim.ports()[0])
+    request_rates(c)
+    arm_and_takeoff_px4(c)
+    enter_px4_offboard(c, lambda: send_position(c, 3, 0, -2.5))
+    stream_for(c, 1.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 3, 0, -2.5))
+    t_stop = latest_time_ms(c)
+    send_position(c, 3, 0, -2.5)  # the last setpoint
+    hb = wait_for(c, lambda h: h.custom_mode == PX4_RTL, "RTL", 4.0)
+    c.recv("STATUSTEXT", cond=lambda s: s.text == "Failsafe activated")
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    p = c.recv("LOCAL_POSITION_NED", fresh=True)
+    assert 1000 <= p.time_boot_ms - t_stop <= 2400
+    stream_for(c, 0.5 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 3, 0, -2.5))
+    assert c.heartbeat_of(1).custom_mode == PX4_OFFBOARD
 
 
 def test_px4_offboard_loss_fires_the_configured_failsafe(start_sim):
     sim = start_sim(profile="px4", speedup=SPEEDUP, params={"COM_OBL_RC_ACT": 4})
     c = start_sim.client(sim.ports()[0])
+    request_rates(c)
     arm_and_takeoff_px4(c)
     enter_px4_offboard(c, lambda: send_position(c, 1, 0, -2.5))
     stream_for(c, 1.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 1, 0, -2.5))
@@ -71,7 +102,7 @@ def test_px4_offboard_loss_fires_the_configured_failsafe(start_sim):
     pt = wait_for(c, lambda p: p.type_mask & 4, "land target", 4.0, "POSITION_TARGET_LOCAL_NED")
     assert 1000 <= pt.time_boot_ms - t_stop <= 1600
     assert c.heartbeat_of(1).custom_mode == PX4_LAND
-    c.recv("STATUSTEXT", cond=lambda s: "offboard" in s.text)
+    c.recv("STATUSTEXT", cond=lambda s: "Failsafe activated" in s.text)
 
 
 def test_ardupilot_rejects_a_bad_type_mask_and_times_out_velocity(start_sim):
@@ -79,6 +110,7 @@ def test_ardupilot_rejects_a_bad_type_mask_and_times_out_velocity(start_sim):
     c = start_sim.client(sim.ports()[0])
     hb = c.heartbeat_of(1)
     assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
+    request_ap_streams(c)
     # takeoff outside GUIDED fails; GUIDED, arm, takeoff works
     assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
     assert c.command(M.MAV_CMD_NAV_TAKEOFF, *[0] * 6, 3.0).result == M.MAV_RESULT_FAILED
@@ -118,12 +150,15 @@ def test_px4_geofence_polygon_from_the_scene_triggers_return(start_sim, tmp_path
     sim = start_sim(profile="px4", speedup=SPEEDUP, scene=scene_file(tmp_path),
                     starts=[(10.0, 10.0)], params={"GF_ACTION": 3, "RTL_RETURN_ALT": 3.0})
     c = start_sim.client(sim.ports()[0])
+    request_rates(c)
     arm_and_takeoff_px4(c)
-    enter_px4_offboard(c, lambda: send_position(c, 0, 0, -2.5), sim_s=1.6)
-    # fly east, out of the 20 m scene (ENU x = 10 + y_ned)
+    enter_px4_offboard(c, lambda: send_position(c, 0, 0, -2.5))
+    # fly east, out of the 20 m scene (ENU x = 10 + y_ned): failsafe.cpp with
+    # COM_FAIL_ACT_T 5 s holds first (framework.cpp FailsafeBase::notifyUser text), then
+    # returns
     stream_for(c, 5.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, 0, 15, -2.5))
-    assert c.heartbeat_of(1).custom_mode == PX4_RTL
-    c.recv("STATUSTEXT", cond=lambda s: "geofence" in s.text)
+    c.recv("STATUSTEXT", cond=lambda s: s.text == "Failsafe activated: entering Hold for 5 seconds")
+    wait_for(c, lambda h: h.custom_mode == PX4_RTL, "RTL", 3.0)
     # it never got far past the edge (y_ned = 10), and it comes back home
     wait_for(c, lambda p: abs(p.y) < 1.0, "home", 10.0, "LOCAL_POSITION_NED")
 
@@ -133,6 +168,7 @@ def test_ardupilot_geofence_altitude_triggers_rtl(start_sim):
                     params={"FENCE_ALT_MAX": 10.0, "RTL_ALT": 500})
     c = start_sim.client(sim.ports()[0])
     c.heartbeat_of(1)
+    request_ap_streams(c)
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4).result == M.MAV_RESULT_ACCEPTED
     assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
     assert c.command(M.MAV_CMD_NAV_TAKEOFF, *[0] * 6, 15.0).result == M.MAV_RESULT_ACCEPTED
@@ -144,20 +180,23 @@ def test_ardupilot_geofence_altitude_triggers_rtl(start_sim):
 
 
 def test_px4_low_battery_triggers_rtl(start_sim):
-    sim = start_sim(profile="px4", speedup=SPEEDUP, params={"VSIM_BAT_DRAIN": 150.0})
+    sim = start_sim(profile="px4", speedup=SPEEDUP, params={"VSIM_BAT_DRAIN": 150.0,
+                                                             "COM_FAIL_ACT_T": 0.0})
     c = start_sim.client(sim.ports()[0])
     arm_and_takeoff_px4(c)
     hb = wait_for(c, lambda h: h.custom_mode == PX4_RTL, "RTL", 10.0)
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     s = c.recv("SYS_STATUS", fresh=True)
     assert s.battery_remaining <= 8
-    c.recv("STATUSTEXT", cond=lambda s: "battery" in s.text)
+    # without the hold delay: straight to the action (framework.cpp notifyUser)
+    c.recv("STATUSTEXT", cond=lambda s: s.text == "Failsafe activated")
 
 
 def test_command_retry_and_duplicate_rule(start_sim):
     sim = start_sim(profile="px4", speedup=SPEEDUP)
     c = start_sim.client(sim.ports()[0])
     c.heartbeat_of(1)
+    request_rates(c)
     ep = sim.running.endpoints[0]
     hold = (1, 4, 3)
     assert c.command(M.MAV_CMD_DO_SET_MODE, *hold).result == M.MAV_RESULT_ACCEPTED

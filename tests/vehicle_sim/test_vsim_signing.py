@@ -9,7 +9,7 @@ import re
 import secrets
 
 import pytest
-from vsim_helpers import POS_ONLY, PX4_OFFBOARD, Client, M, free_udp_ports, sim_process
+from vsim_helpers import POS_ONLY, PX4_OFFBOARD, READY_ARGS, Client, M, free_udp_ports, sim_process
 
 from vehicle_sim.cli import main
 
@@ -44,7 +44,8 @@ def setpoint(c: Client) -> None:
 
 def offboard_after_streaming(streamers: list[Client], asker: Client) -> int:
     """``streamers`` send setpoints at 10 Hz for 1.6 s (wall); after 1.3 s ``asker`` asks
-    for OFFBOARD, which PX4 grants only on a setpoint stream it accepted for > 1 s."""
+    for OFFBOARD, which an armed PX4 grants only on a setpoint it accepted within
+    COM_OF_LOSS_T (offboardCheck.cpp)."""
     import select
 
     from vehicle_sim.clock import wall_seconds
@@ -83,7 +84,7 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
     key_path.write_text(key.hex() + "\n")
     port = free_udp_ports(1)
     args = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", "2",
-            "--signing-key-file", str(key_path))
+            "--signing-key-file", str(key_path), *READY_ARGS)
     proc = sim_process(*args)
     clients: list[Client] = []
     try:
@@ -112,8 +113,8 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
         ack = right.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_signed()
         assert right.heartbeat_of(1).base_mode & ARMED
-        assert right.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_ACCEPTED
-        # setpoints without the key never count as a stream: OFFBOARD is refused ...
+        # armed (disarmed, PX4 accepts every mode change: UserModeIntention::change),
+        # setpoints without the key never count as an offboard signal: OFFBOARD is refused
         assert offboard_after_streaming([bare, wrong], right) == M.MAV_RESULT_TEMPORARILY_REJECTED
         assert bare.heartbeat_of(1).custom_mode != PX4_OFFBOARD
         # ... while the same stream signed with the key makes it grantable

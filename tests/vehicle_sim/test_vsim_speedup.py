@@ -3,7 +3,16 @@
 import signal
 
 import pytest
-from vsim_helpers import PX4_LOITER, Client, M, arm_and_takeoff_px4, free_udp_ports, sim_process
+from vsim_helpers import (
+    PX4_LOITER,
+    READY_ARGS,
+    Client,
+    M,
+    arm_and_takeoff_px4,
+    free_udp_ports,
+    request_rates,
+    sim_process,
+)
 
 from vehicle_sim.clock import wall_seconds
 
@@ -12,10 +21,11 @@ pytestmark = pytest.mark.integration
 
 def test_sixty_simulated_seconds_of_hover_at_speedup_20():
     port = free_udp_ports(1)
-    proc = sim_process("--connect", f"udpin:127.0.0.1:{port}", "--speedup", "20")
+    proc = sim_process("--connect", f"udpin:127.0.0.1:{port}", "--speedup", "20", *READY_ARGS)
     try:
         c = Client(port)
         c.connect(1)
+        request_rates(c, {M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0})
         arm_and_takeoff_px4(c)
         first = c.recv("LOCAL_POSITION_NED", fresh=True)
         w0 = wall_seconds()

@@ -14,11 +14,16 @@ from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402  (MAVLink 2,
 class Client:
     """A ground station made of pymavlink's mavutil, talking to one sim port."""
 
-    def __init__(self, port: int, *, sysid: int = 255, compid: int = 190) -> None:
-        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
+    def __init__(self, port: int, *, sysid: int = 255, compid: int = 190, listen: bool = False,
+                 hello: bool = True) -> None:
+        """``listen``: bind 127.0.0.1:``port`` (the vehicle sends to it with udpout) instead
+        of sending to it; ``hello``: send a GCS HEARTBEAT at once."""
+        mode = "udpin" if listen else "udpout"
+        self.m = mavutil.mavlink_connection(f"{mode}:127.0.0.1:{port}", source_system=sysid,
                                             source_component=compid)
         self.box: dict[str, collections.deque] = {}
-        self.hello()
+        if hello:
+            self.hello()
 
     def hello(self) -> None:
         self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -65,6 +70,23 @@ class Client:
                 continue
         raise AssertionError(f"system {sysid} did not answer within {timeout} s")
 
+    def collect(self, wall_s: float) -> list:
+        """Every message received in the next ``wall_s`` wall seconds, in order (the
+        buffered ones are dropped first)."""
+        import select
+
+        from vehicle_sim.clock import wall_seconds
+
+        self.drain()
+        out = []
+        end = wall_seconds() + wall_s
+        while (left := end - wall_seconds()) > 0:
+            select.select([self.m.port], [], [], min(left, 0.05))
+            while (msg := self.m.recv_msg()) is not None:
+                if msg.get_type() != "BAD_DATA":
+                    out.append(msg)
+        return out
+
     def drain(self) -> None:
         self._pump()
         self.box.clear()
@@ -81,6 +103,30 @@ class Client:
 
     def close(self) -> None:
         self.m.close()
+
+
+#: the estimator ready at boot: for tests whose subject is not the boot sequence (the
+#: defaults are the delays measured on SITL, see the profiles)
+READY = {"VSIM_EKF_ORIG_S": 0.0, "VSIM_HOME_S": 0.0, "VSIM_EKF_GPS_S": 0.0,
+         "VSIM_PREARM_S": 0.0}
+READY_ARGS = tuple(a for k, v in READY.items() for a in ("--param", f"{k}={v}"))
+#: what a ground station asks for (SET_MESSAGE_INTERVAL), in Hz
+GCS_RATES = {M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+             M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0, M.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
+             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0, M.MAVLINK_MSG_ID_HOME_POSITION: 1.0}
+
+
+def request_rates(c: Client, rates: dict[int, float] | None = None, target: int = 1) -> None:
+    """SET_MESSAGE_INTERVAL for each message, each ACCEPTED."""
+    for msg_id, hz in (rates or GCS_RATES).items():
+        ack = c.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz, target=target)
+        assert ack.result == M.MAV_RESULT_ACCEPTED, (msg_id, ack.result)
+
+
+def request_ap_streams(c: Client, hz: int = 10, target: int = 1) -> None:
+    """REQUEST_DATA_STREAM(MAV_DATA_STREAM_ALL) at ``hz``, as MAVProxy and Mission Planner
+    do on an ArduPilot link (no ACK: GCS_Param.cpp handle_request_data_stream)."""
+    c.m.mav.request_data_stream_send(target, 1, M.MAV_DATA_STREAM_ALL, hz, 1)
 
 
 PX4_LOITER = 4 << 16 | 3 << 24
