@@ -1,5 +1,8 @@
 """The simulated camera: which true targets the footprint covers, and the detection log.
 
+The footprint rule is vehicle_sim's own (a nadir camera over flat ground), shared with
+the ground service's belief update; no autopilot firmware is involved.
+
 Footprint: a square of side ``2 * alt * tan(FOV / 2)`` (FOV 90 degrees by default),
 axis-aligned in the scene frame and centred on the vehicle's true position (no GPS
 noise). ``alt`` is the height above home.
@@ -18,6 +21,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from vehicle_sim.detection import Target
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,20 +62,29 @@ class Camera:
         self.fov_deg = fov_deg
         self._ground_m = ground_m
         self.detections: list[Detection] = []
+        #: the targets in the footprint in the last frame
+        self.in_view: list[Target] = []
         self._seen: set[int] = set()
 
+    def target(self, k: int) -> Target:
+        tx, ty = (float(v) for v in self.targets_xy_m[k])
+        tz = float(self._ground_m(tx, ty)) if self._ground_m else 0.0
+        return Target(index=k, x_m=tx, y_m=ty, z_m=tz)
+
     def look(self, t_s: float, x_m: float, y_m: float, alt_m: float) -> list[Detection]:
-        """One frame at scene position (x, y), ``alt_m`` above home; returns new detections."""
+        """One frame at scene position (x, y), ``alt_m`` above home; returns new detections
+        (``in_view`` has every target in the footprint)."""
         side = footprint_side_m(alt_m, self.fov_deg)
         new: list[Detection] = []
+        self.in_view = []
         for k in targets_in_footprint(self.targets_xy_m, self.cell_m, x_m, y_m, side):
-            k = int(k)
-            if k in self._seen:
+            tg = self.target(int(k))
+            self.in_view.append(tg)
+            if tg.index in self._seen:
                 continue
-            self._seen.add(k)
-            tx, ty = (float(v) for v in self.targets_xy_m[k])
-            tz = float(self._ground_m(tx, ty)) if self._ground_m else 0.0
-            d = Detection(index=len(self.detections), target=k, t_s=t_s, x_m=tx, y_m=ty, z_m=tz)
+            self._seen.add(tg.index)
+            d = Detection(index=len(self.detections), target=tg.index, t_s=t_s, x_m=tg.x_m,
+                          y_m=tg.y_m, z_m=tg.z_m)
             self.detections.append(d)
             new.append(d)
         return new

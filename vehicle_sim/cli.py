@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--mavlink-mode", type=str, default="normal",
       help="px4: the ground link's stream set, normal or onboard")
     a("--no-camera", action="store_true", help="no simulated camera even with --scene")
+    a("--photo-interval", type=str, default=None, metavar="S",
+      help="the camera takes a photo every S simulated seconds in the air "
+           "(CAMERA_IMAGE_CAPTURED); default off")
     a("--link-outage", action="append", default=[], metavar="START:DURATION",
       help="fault injection: the radio link is dead (nothing sent, nothing received) for "
            "DURATION seconds from START seconds of simulated time (repeatable)")
@@ -162,12 +165,16 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
         raise CliError("--mavlink-mode", f"expected normal or onboard, got {mode!r}")
     if mode != "normal" and profile != "px4":
         raise CliError("--mavlink-mode", "only with --profile px4 (ArduPilot has stream rates)")
+    photo = None if args.photo_interval is None else _float(
+        "--photo-interval", args.photo_interval, lo=0.0, hi=3600.0, strict_lo=True,
+        what="seconds > 0 and <= 3600")
     vehicles = []
     for k in range(count):
         vc = VehicleConfig(sysid=sysid + k, profile=profile, geo=geo, start_xy_m=starts[k],
                            seed=seed, gps_noise_m=noise, wind_ne_mps=wind, gust_sd_mps=gust,
                            fov_deg=fov, params=params, origin_offset_ned_m=origin,
-                           mavlink_mode=mode, camera=not args.no_camera)
+                           mavlink_mode=mode, camera=not args.no_camera,
+                           photo_interval_s=photo)
         vehicles.append(vc)
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]

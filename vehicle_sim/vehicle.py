@@ -15,6 +15,7 @@ import numpy as np
 
 from vehicle_sim.battery import Battery
 from vehicle_sim.camera import Camera, Detection
+from vehicle_sim.detection import Target
 from vehicle_sim.dynamics import KinematicState, Limits, PointMass, Wind
 from vehicle_sim.geo import DEFAULT_ORIGIN, GeoOrigin, LocalFrame
 from vehicle_sim.profiles import PROFILES, Autopilot
@@ -85,6 +86,8 @@ class SimVehicle:
         self.gps_offset_m = [0.0, 0.0, 0.0]
         self._next_look_s = 0.0
         self.new_detections: list[Detection] = []
+        #: camera frames not yet reported: (time, the targets in view)
+        self.frames: list[tuple[float, list[Target]]] = []
 
     def _fence_polygon(self) -> tuple[tuple[float, float], ...] | None:
         s = self.scene
@@ -111,6 +114,8 @@ class SimVehicle:
             if not st.on_ground:
                 e, n, _ = self.frame.ned_to_scene(*st.pos_ned_m)
                 self.new_detections.extend(self.camera.look(t_s, e, n, st.alt_m))
+                self.frames.append((t_s, list(self.camera.in_view)))
+                del self.frames[:-100]
 
     def _gps_step(self, dt_s: float) -> None:
         """GPS error: a first-order Gauss-Markov process (tau 10 s) of the given sd."""
@@ -133,6 +138,14 @@ class SimVehicle:
     def take_detections(self) -> list[Detection]:
         out, self.new_detections = self.new_detections, []
         return out
+
+    def take_frames(self) -> list[tuple[float, list[Target]]]:
+        out, self.frames = self.frames, []
+        return out
+
+    def scene_position(self) -> tuple[float, float, float]:
+        """The true position in the scene frame (ENU metres)."""
+        return self.frame.ned_to_scene(*self.body.pos)
 
 
 def default_start(scene: SceneTruth | None, index: int) -> tuple[float, float]:

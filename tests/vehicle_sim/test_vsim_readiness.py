@@ -3,44 +3,12 @@ SITL (the profiles' VSIM_* defaults), over real UDP on 127.0.0.1."""
 
 from __future__ import annotations
 
-import collections
-
 import pytest
-from vsim_helpers import PX4_LOITER, M, wait_for
+from vsim_helpers import PX4_LOITER, M, Timeline, wait_for
 
 pytestmark = pytest.mark.integration
 PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
 ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
-
-
-class Timeline:
-    """Messages in arrival order, each with the simulated time of the last timestamped
-    message before it (for the ones without a timestamp, like SYS_STATUS)."""
-
-    STAMPED = ("SYSTEM_TIME", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
-
-    def __init__(self, c) -> None:
-        self.c = c
-        self.t_ms = 0
-
-    def take(self, mtype: str, timeout: float = 3.0, cond=None):
-        """The next ``mtype`` (and ``cond``) to arrive, and the simulated time then; the
-        other messages stay buffered in the client."""
-        import select
-
-        from vehicle_sim.clock import wall_seconds
-
-        end = wall_seconds() + timeout
-        while wall_seconds() < end:
-            select.select([self.c.m.port], [], [], 0.05)
-            while (msg := self.c.m.recv_msg()) is not None:
-                name = msg.get_type()
-                if name in self.STAMPED:
-                    self.t_ms = max(self.t_ms, msg.time_boot_ms)
-                if name == mtype and (cond is None or cond(msg)):
-                    return msg, self.t_ms
-                self.c.box.setdefault(name, collections.deque(maxlen=2000)).append(msg)
-        raise AssertionError(f"no {mtype} within {timeout} s")
 
 
 def test_ardupilot_boot_sequence_and_mode_dependent_prearm(start_sim):

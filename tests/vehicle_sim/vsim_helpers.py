@@ -176,6 +176,53 @@ def arm_and_takeoff_px4(c: Client, alt_m: float = 2.5) -> None:
     wait_for(c, lambda h: h.custom_mode == PX4_LOITER and h.base_mode & 128, "loiter", 8.0)
 
 
+class Timeline:
+    """A client's messages in arrival order, each with the simulated time of the last
+    timestamped message before it (for the ones without a timestamp)."""
+
+    STAMPED = ("SYSTEM_TIME", "ATTITUDE", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+
+    def __init__(self, c: Client) -> None:
+        self.c = c
+        self.t_ms = 0
+
+    def take(self, mtype: str, timeout: float = 3.0, cond=None):
+        """The next ``mtype`` (and ``cond``) to arrive, and the simulated time then; the
+        other messages stay buffered in the client."""
+        import select
+
+        from vehicle_sim.clock import wall_seconds
+
+        end = wall_seconds() + timeout
+        while wall_seconds() < end:
+            select.select([self.c.m.port], [], [], 0.05)
+            while (msg := self.c.m.recv_msg()) is not None:
+                name = msg.get_type()
+                if name in self.STAMPED:
+                    self.t_ms = max(self.t_ms, msg.time_boot_ms)
+                if name == mtype and (cond is None or cond(msg)):
+                    return msg, self.t_ms
+                self.c.box.setdefault(name, collections.deque(maxlen=2000)).append(msg)
+        raise AssertionError(f"no {mtype} within {timeout} s")
+
+    def record(self, wall_s: float) -> list[tuple[int, object]]:
+        """Every message of the next ``wall_s`` wall seconds with its simulated time."""
+        import select
+
+        from vehicle_sim.clock import wall_seconds
+
+        out = []
+        end = wall_seconds() + wall_s
+        while (left := end - wall_seconds()) > 0:
+            select.select([self.c.m.port], [], [], min(left, 0.05))
+            while (msg := self.c.m.recv_msg()) is not None:
+                if msg.get_type() in self.STAMPED:
+                    self.t_ms = max(self.t_ms, msg.time_boot_ms)
+                if msg.get_type() != "BAD_DATA":
+                    out.append((self.t_ms, msg))
+        return out
+
+
 def free_udp_ports(n: int) -> int:
     """A port P with P..P+n-1 free on 127.0.0.1 (checked by binding them)."""
     import socket
