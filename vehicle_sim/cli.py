@@ -2,7 +2,8 @@
 
     vehicle-sim --sysid N --connect CONN [--profile px4|ardupilot] [--scene scene.npz]
                 [--home LAT,LON,ALT] [--speedup K] [--count N] [--shared-port]
-                [--signing-key-file PATH] ...
+                [--companion CONN] [--signing-key-file PATH] ...
+    vehicle-sim detector --scene SCENE.npz --connect CONN ...   (``vehicle_sim.detector``)
 
 Errors are one line naming the flag and what was expected, with exit code 2.
 SIGINT and SIGTERM stop the simulator cleanly (exit code 0).
@@ -62,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--signing-key-file", type=str, default=None, metavar="PATH",
       help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
            "commands; timestamps are kept in PATH.timestamp")
+    a("--companion", type=str, default=None, metavar="CONN",
+      help="a second link per vehicle (udpin/udpout, the port grows like --connect's) for "
+           "a companion computer; the vehicle forwards between its links as the firmware does")
     a("--origin-offset", type=str, default="0,0,0", metavar="N,E,D",
       help="the EKF origin relative to the start point (home), NED metres: local positions "
            "are relative to it (D < 0: the origin is above home)")
@@ -178,10 +182,21 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
         vehicles.append(vc)
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]
+    companions = []
+    if args.companion is not None:
+        try:
+            comp = parse_conn(args.companion)
+        except ValueError as e:
+            raise CliError("--companion", str(e)) from None
+        if comp.port and comp.port + count - 1 > 65535 and not args.shared_port:
+            raise CliError("--companion", f"ports {comp.port}..{comp.port + count - 1} exceed "
+                                          "65535")
+        companions = [comp] if args.shared_port else [comp.with_port_offset(k)
+                                                      for k in range(count)]
     signing = _signing(args.signing_key_file)
     outages = tuple(_outage(t) for t in args.link_outage)
     return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing,
-                     link_outages=outages), speedup
+                     link_outages=outages, companions=companions), speedup
 
 
 def _outage(text: str) -> tuple[float, float]:
@@ -236,6 +251,11 @@ def _starts(text: str | None, scene: SceneTruth | None, count: int) -> list[tupl
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["detector"]:
+        from vehicle_sim import detector
+
+        return detector.main(argv[1:])
     args = build_parser().parse_args(argv)
     if args.version:
         from vehicle_sim import __version__
@@ -267,23 +287,30 @@ async def _serve(cfg: SimConfig, speedup: float) -> None:
     def ready(r: Running) -> None:
         for v in r.vehicles:
             link = next(link for link in r.links if v.sysid in link.endpoints)
-            host, port = link.bound
             signed = "" if link.signing is None else f", signed (key id {link.signing.key.key_id})"
-            print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {link.spec.mode}:"
-                  f"{host}:{port}" + (f" -> {link.spec.host}:{link.spec.port}"
-                                      if link.spec.mode == "udpout" else "") + signed,
-                  flush=True)
+            companion = next((c for c in r.companion_links if v.sysid in c.endpoints), None)
+            extra = "" if companion is None else f", companion {_where(companion)}"
+            print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {_where(link)}" + extra
+                  + signed, flush=True)
 
     state = await run(cfg, ScaledClock(speedup), stop, ready)
-    malformed = sum(link.malformed for link in state.links)
-    datagrams = sum(link.datagrams for link in state.links)
+    links = state.links + state.companion_links
+    malformed = sum(link.malformed for link in links)
+    datagrams = sum(link.datagrams for link in links)
     print(f"vehicle-sim: stopped at t={state.t_s:.1f} s simulated; {datagrams} datagrams in, "
           f"{malformed} malformed" + _signing_summary(state), flush=True)
 
 
+def _where(link) -> str:
+    host, port = link.bound
+    out = f"{link.spec.mode}:{host}:{port}"
+    return out + (f" -> {link.spec.host}:{link.spec.port}" if link.spec.mode == "udpout" else "")
+
+
 def _signing_summary(state: Running) -> str:
     """``; signing: ...`` totals over the links (empty without signing)."""
-    stats = [link.signing.stats for link in state.links if link.signing is not None]
+    stats = [link.signing.stats for link in state.links + state.companion_links
+             if link.signing is not None]
     if not stats:
         return ""
     total = {k: sum(getattr(s, k) for s in stats)

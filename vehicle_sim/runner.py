@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from vehicle_sim.camera_link import CameraComponent
 from vehicle_sim.clock import Clock
 from vehicle_sim.endpoint import VehicleEndpoint
+from vehicle_sim.routing import router_for
 from vehicle_sim.scene import SceneTruth
 from vehicle_sim.signing import LinkSigning, SigningKey, TimestampStore
 from vehicle_sim.transport import ConnSpec, UdpLink
@@ -38,6 +39,9 @@ class SimConfig:
     signing: tuple[SigningKey, TimestampStore] | None = None
     #: fault injection: (start, duration) in simulated seconds when the link is dead
     link_outages: tuple[tuple[float, float], ...] = ()
+    #: companion links (``--companion``): one per vehicle, one shared, or none; each
+    #: vehicle's channel 1 (ArduPilot SERIAL1 / MAV2_*, PX4 an onboard-mode instance)
+    companions: list[ConnSpec] = field(default_factory=list)
 
 
 @dataclass
@@ -47,7 +51,11 @@ class Running:
     vehicles: list[SimVehicle] = field(default_factory=list)
     endpoints: list[VehicleEndpoint] = field(default_factory=list)
     links: list[UdpLink] = field(default_factory=list)
+    #: the companion links (``SimConfig.companions``) and their endpoints
+    companion_links: list[UdpLink] = field(default_factory=list)
+    companion_endpoints: list[VehicleEndpoint] = field(default_factory=list)
     cameras: list[CameraComponent] = field(default_factory=list)
+    routers: list = field(default_factory=list)
     overruns: int = 0
     t_s: float = 0.0
 
@@ -56,11 +64,18 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
               on_ready: Callable[[Running], None] | None = None) -> Running:
     state = Running()
     shared = len(cfg.conns) == 1 and len(cfg.vehicles) > 1
+    shared_companion = len(cfg.companions) == 1 and len(cfg.vehicles) > 1
     try:
-        for k, spec in enumerate(cfg.conns):
-            signing = None if cfg.signing is None else LinkSigning(*cfg.signing, link_id=k + 1)
+        link_id = 0
+        for spec in cfg.conns:
+            link_id += 1
+            signing = None if cfg.signing is None else LinkSigning(*cfg.signing, link_id=link_id)
             state.links.append(await UdpLink(spec, clock.now, signing=signing,
                                              outages=cfg.link_outages).open())
+        for spec in cfg.companions:
+            link_id += 1
+            signing = None if cfg.signing is None else LinkSigning(*cfg.signing, link_id=link_id)
+            state.companion_links.append(await UdpLink(spec, clock.now, signing=signing).open())
         for k, vc in enumerate(cfg.vehicles):
             link = state.links[0 if shared else k]
             v = SimVehicle(vc, cfg.scene)
@@ -73,11 +88,26 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
             link.endpoints[v.sysid] = ep
             state.vehicles.append(v)
             state.endpoints.append(ep)
+            channels = {link: ep}
+            if state.companion_links:
+                clink = state.companion_links[0 if shared_companion else k]
+                # PX4 SITL's companion links run in onboard mode (px4-rc.mavlink "-m onboard")
+                cep = VehicleEndpoint(v, clink.send, link_stats=clink.stats, index=1,
+                                      mavlink_mode="onboard", camera=camera)
+                clink.endpoints[v.sysid] = cep
+                state.companion_endpoints.append(cep)
+                channels[clink] = cep
+                if camera is not None:
+                    camera.add_link(clink.send)
+            router = router_for(v.autopilot.name, v.sysid, channels)
+            state.routers.append(router)
+            for each in channels:
+                each.routers.append(router)
         if on_ready is not None:
             on_ready(state)
         await _loop(cfg, clock, stop, state)
     finally:
-        for link in state.links:
+        for link in state.links + state.companion_links:
             link.close()
     return state
 
@@ -98,7 +128,7 @@ async def _loop(cfg: SimConfig, clock: Clock, stop: asyncio.Event, state: Runnin
             state.overruns += 1
             t_phys = now
         state.t_s = t_phys
-        for ep in state.endpoints:
+        for ep in state.endpoints + state.companion_endpoints:
             ep.tick(t_phys)
         for cam in state.cameras:
             cam.tick(t_phys)
@@ -142,6 +172,10 @@ class SimThread:
     def ports(self) -> list[int]:
         assert self.running is not None
         return [link.bound[1] for link in self.running.links]
+
+    def companion_ports(self) -> list[int]:
+        assert self.running is not None
+        return [link.bound[1] for link in self.running.companion_links]
 
     def stop(self, timeout_s: float = 5.0) -> None:
         if self._loop is not None and self._stop is not None and self._thread.is_alive():

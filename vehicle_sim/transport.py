@@ -1,4 +1,4 @@
-"""UDP links: connection strings, datagram decoding, routing by target_system.
+"""Links: connection strings, datagram and stream decoding, routing by target_system.
 
 Connection strings follow pymavlink: ``udpin:HOST:PORT`` listens (``udp:`` is the same)
 and answers every peer that has sent it a valid MAVLink message (at most
@@ -15,6 +15,13 @@ With signing (``vehicle_sim.signing``) every frame sent is signed, and only corr
 signed messages reach the vehicles; an unsigned HEARTBEAT or RADIO_STATUS only makes its
 sender a peer (it receives telemetry), and everything else unsigned or wrongly signed is
 counted and dropped.
+
+A vehicle on several links forwards between them by its profile's rule
+(``vehicle_sim.routing``): each link keeps the routers of the vehicles on it.
+
+:class:`TcpClientLink` is a MAVLink byte stream over TCP as a client (``tcp:HOST:PORT``,
+for the standalone detector on ArduPilot SITL's SERIAL1): it connects with retries,
+decodes across reads and reconnects when the connection drops.
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ _NOT_MESSAGES = (mavlink.MAVLink_bad_data, mavlink.MAVLink_unknown)
 
 @dataclass(frozen=True, kw_only=True)
 class ConnSpec:
-    mode: str  # "udpin" or "udpout"
+    mode: str  # "udpin", "udpout" or "tcp" (a client)
     host: str
     port: int
 
@@ -71,6 +78,26 @@ def parse_conn(text: str) -> ConnSpec:
     return ConnSpec(mode=mode, host=host, port=port)
 
 
+def parse_any_conn(text: str) -> ConnSpec:
+    """:func:`parse_conn`, or ``tcp:HOST:PORT`` (a TCP client); raises ValueError."""
+    parts = text.split(":")
+    if parts and parts[0] == "tcp":
+        if len(parts) != 3 or not parts[1]:
+            raise ValueError(f"expected tcp:HOST:PORT, got {text!r}")
+        try:
+            port = int(parts[2])
+        except ValueError:
+            raise ValueError(f"expected a port number, got {parts[2]!r} in {text!r}") from None
+        if not 1 <= port <= 65535:
+            raise ValueError(f"port out of range in {text!r}")
+        return ConnSpec(mode="tcp", host=parts[1], port=port)
+    try:
+        return parse_conn(text)
+    except ValueError:
+        raise ValueError(f"expected tcp:HOST:PORT, udpin:HOST:PORT or udpout:HOST:PORT, "
+                         f"got {text!r}") from None
+
+
 def decode_datagram(data: bytes) -> tuple[list, bool]:
     """The well-formed messages in one datagram, and whether anything in it was malformed."""
     parser = mavlink.MAVLink(None)
@@ -89,10 +116,16 @@ class UdpLink(asyncio.DatagramProtocol):
 
     def __init__(self, spec: ConnSpec, now: Callable[[], float], *,
                  signing: LinkSigning | None = None,
-                 outages: tuple[tuple[float, float], ...] = ()) -> None:
+                 outages: tuple[tuple[float, float], ...] = (),
+                 on_message: Callable[[object, float], None] | None = None) -> None:
         self.spec = spec
         self.now = now
         self.signing = signing
+        #: instead of the endpoints: every message goes here (the detector's use)
+        self.on_message = on_message
+        #: the routers of the vehicles on this link (``vehicle_sim.routing``)
+        self.routers: list = []
+        self.forwarded = 0
         #: fault injection (--link-outage): (start, duration) spans of simulated time
         #: when nothing is sent or received, as if the radio link were cut
         self.outages = outages
@@ -152,6 +185,16 @@ class UdpLink(asyncio.DatagramProtocol):
             if signed is None:
                 return
             buf = signed
+        self._sendto_peers(buf)
+
+    def send_raw(self, buf: bytes) -> None:
+        """A frame as it is (forwarded: already signed or not by its sender)."""
+        if self.transport is None or self.transport.is_closing() or self._cut():
+            return
+        self._sendto_peers(buf)
+
+    def _sendto_peers(self, buf: bytes) -> None:
+        assert self.transport is not None
         if self.spec.mode == "udpout":
             self.transport.sendto(buf)
             return
@@ -178,7 +221,25 @@ class UdpLink(asyncio.DatagramProtocol):
         t_s = self.now()
         for msg in msgs:
             self.messages += 1
+            if self.on_message is not None:
+                self.on_message(msg, t_s)
+                continue
             self._route(msg, t_s)
+            self._forward(msg)
+
+    def _forward(self, msg) -> None:
+        if not self.routers:
+            return
+        out: list = []
+        for router in self.routers:
+            for link in router.forward_to(msg, self):
+                if link not in out:
+                    out.append(link)
+        if out:
+            buf = bytes(msg.get_msgbuf())
+            for link in out:
+                link.send_raw(buf)
+                self.forwarded += 1
 
     def _route(self, msg, t_s: float) -> None:
         target = getattr(msg, "target_system", 0)
@@ -190,7 +251,8 @@ class UdpLink(asyncio.DatagramProtocol):
         if not chosen:
             self.not_for_us += 1
         for ep in chosen:
-            if msg.get_srcSystem() == ep.sysid and msg.get_srcComponent() in (1, 100):
+            if msg.get_srcSystem() == ep.sysid and (msg.get_srcComponent() == 1 or (
+                    msg.get_srcComponent() == 100 and ep.camera is not None)):
                 continue  # our own messages echoed back by a router
             try:
                 ep.handle(msg, t_s)
@@ -201,3 +263,105 @@ class UdpLink(asyncio.DatagramProtocol):
     def close(self) -> None:
         if self.transport is not None:
             self.transport.close()
+
+
+class TcpClientLink:
+    """A MAVLink 2 stream over TCP, as a client (module docstring).
+
+    Every decoded message goes to ``on_message(msg, t_s)``; bytes that are not MAVLink
+    are skipped and counted in ``malformed`` (a frame may span reads: the parser keeps
+    the partial one). ``send`` drops the frame while not connected.
+    """
+
+    def __init__(self, spec: ConnSpec, now: Callable[[], float],
+                 on_message: Callable[[object, float], None], *,
+                 signing: LinkSigning | None = None, retry_s: float = 1.0) -> None:
+        self.spec = spec
+        self.now = now
+        self.on_message = on_message
+        self.signing = signing
+        self.retry_s = retry_s
+        self.connects = 0
+        self.messages = 0
+        self.malformed = 0
+        self.handler_errors = 0
+        self._writer: asyncio.StreamWriter | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self._writer is not None and not self._writer.is_closing()
+
+    def send(self, buf: bytes) -> None:
+        if self.signing is not None:
+            signed = self.signing.sign(buf)
+            if signed is None:
+                return
+            buf = signed
+        self.send_raw(buf)
+
+    def send_raw(self, buf: bytes) -> None:
+        if self.connected:
+            assert self._writer is not None
+            self._writer.write(buf)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Connect, read until the connection drops, reconnect; until ``stop``."""
+        while not stop.is_set():
+            try:
+                reader, self._writer = await asyncio.open_connection(self.spec.host,
+                                                                     self.spec.port)
+            except OSError as e:
+                log.debug("tcp %s: %s; retrying", self.spec, e)
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(stop.wait(), self.retry_s)
+                continue
+            self.connects += 1
+            await self._read(reader, stop)
+            self.close()
+
+    async def _read(self, reader: asyncio.StreamReader, stop: asyncio.Event) -> None:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        stopping = asyncio.ensure_future(stop.wait())
+        try:
+            while True:
+                chunk = asyncio.ensure_future(reader.read(65536))
+                done, _ = await asyncio.wait({chunk, stopping},
+                                             return_when=asyncio.FIRST_COMPLETED)
+                if stopping in done:
+                    chunk.cancel()
+                    return
+                try:
+                    data = chunk.result()
+                except OSError:
+                    return
+                if not data:
+                    return  # the peer closed
+                self._decode(parser, data)
+        finally:
+            stopping.cancel()
+
+    def _decode(self, parser, data: bytes) -> None:
+        try:
+            out = parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - a codec failure is junk; start afresh
+            self.malformed += 1
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            return
+        t_s = self.now()
+        for msg in out:
+            if isinstance(msg, _NOT_MESSAGES):
+                self.malformed += 1
+                continue
+            self.messages += 1
+            try:
+                self.on_message(msg, t_s)
+            except Exception:  # a bad message must never stop the link
+                self.handler_errors += 1
+                log.exception("error handling %s", msg.get_type())
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

@@ -260,3 +260,23 @@ def sim_process(*args: str):
     env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
     return subprocess.Popen([sys.executable, "-m", "vehicle_sim", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def detector_process(*args: str):
+    """Start ``python -m vehicle_sim detector ARGS`` from this worktree; returns the Popen."""
+    return sim_process("detector", *args)
+
+
+def stop_process(proc, timeout: float = 10.0) -> tuple[int, str, str]:
+    """SIGTERM, then the exit code and the output (killed if it does not stop)."""
+    import signal
+    import subprocess
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, out, err
