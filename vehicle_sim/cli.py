@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     a("--signing-key-file", type=str, default=None, metavar="PATH",
       help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
            "commands; timestamps are kept in PATH.timestamp")
+    a("--signing-store", type=str, default=None, metavar="DIR",
+      help="ArduPilot profile: where a key sent with SETUP_SIGNING is kept "
+           "(sysid-N.key; default: a fresh temporary directory)")
     a("--companion", type=str, default=None, metavar="CONN",
       help="a second link per vehicle (udpin/udpout, the port grows like --connect's) for "
            "a companion computer; the vehicle forwards between its links as the firmware does")
@@ -196,7 +199,9 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
     signing = _signing(args.signing_key_file)
     outages = tuple(_outage(t) for t in args.link_outage)
     return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing,
-                     link_outages=outages, companions=companions), speedup
+                     link_outages=outages, companions=companions,
+                     signing_store=None if args.signing_store is None
+                     else Path(args.signing_store)), speedup
 
 
 def _outage(text: str) -> tuple[float, float]:

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from vehicle_sim.camera_link import CameraComponent
-from vehicle_sim.clock import Clock
+from vehicle_sim.clock import Clock, unix_time_s
 from vehicle_sim.endpoint import VehicleEndpoint
 from vehicle_sim.routing import router_for
 from vehicle_sim.scene import SceneTruth
@@ -42,6 +44,9 @@ class SimConfig:
     #: companion links (``--companion``): one per vehicle, one shared, or none; each
     #: vehicle's channel 1 (ArduPilot SERIAL1 / MAV2_*, PX4 an onboard-mode instance)
     companions: list[ConnSpec] = field(default_factory=list)
+    #: where a key put on an ArduPilot-profile vehicle by SETUP_SIGNING is kept
+    #: (``sysid-N.key`` and its timestamps; None: a fresh temporary directory)
+    signing_store: Path | None = None
 
 
 @dataclass
@@ -99,6 +104,8 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
                 channels[clink] = cep
                 if camera is not None:
                     camera.add_link(clink.send)
+            for each_ep in channels.values():
+                each_ep.on_setup_signing = _provisioner(cfg, v.sysid, list(channels))
             router = router_for(v.autopilot.name, v.sysid, channels)
             state.routers.append(router)
             for each in channels:
@@ -110,6 +117,32 @@ async def run(cfg: SimConfig, clock: Clock, stop: asyncio.Event,
         for link in state.links + state.companion_links:
             link.close()
     return state
+
+
+def _provisioner(cfg: SimConfig, sysid: int, links: list[UdpLink]):
+    """SETUP_SIGNING on the ArduPilot profile (GCS_Signing.cpp
+    GCS_MAVLINK::handle_setup_signing): the key and its initial timestamp go to every
+    link of the vehicle at once (an all-zero key with timestamp 0 turns signing off),
+    kept in ``cfg.signing_store``. A link shared with other vehicles is signed for all."""
+
+    def take(secret: bytes, initial_timestamp: int) -> None:
+        if not any(secret) and initial_timestamp == 0:
+            for link in links:
+                link.signing = None
+            log.info("sysid %d: signing turned off by SETUP_SIGNING", sysid)
+            return
+        where = cfg.signing_store or Path(tempfile.mkdtemp(prefix="vehicle-sim-signing-"))
+        where.mkdir(parents=True, exist_ok=True)
+        path = where / f"sysid-{sysid}.key"
+        path.write_text(secret.hex() + "\n")
+        key = SigningKey(secret)
+        stamps = TimestampStore.beside(path, unix_now=unix_time_s)
+        stamps.observe(initial_timestamp)
+        for k, link in enumerate(links):
+            link.signing = LinkSigning(key, stamps, link_id=k + 1)
+        log.info("sysid %d: signing key %s set by SETUP_SIGNING", sysid, key.key_id)
+
+    return take
 
 
 async def _loop(cfg: SimConfig, clock: Clock, stop: asyncio.Event, state: Running) -> None:

@@ -140,3 +140,42 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
     assert counts["unsigned"] >= 11 and counts["wrongly signed"] >= 11
     assert counts["rejected"] >= 22 and counts["signed in"] >= 15
     assert key.hex() not in summary
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("profile", ["ardupilot", "px4"])
+def test_setup_signing_puts_a_key_on_the_ardupilot_profile_and_px4_ignores_it(tmp_path, profile):
+    """ArduPilot takes SETUP_SIGNING on any link (GCS_Signing.cpp handle_setup_signing)
+    and then refuses unsigned commands; PX4 at the tested commit has no handler."""
+    key = secrets.token_bytes(32)
+    port = free_udp_ports(1)
+    proc = sim_process("--connect", f"udpin:127.0.0.1:{port}", "--profile", profile,
+                       "--signing-store", str(tmp_path), *READY_ARGS)
+    clients: list[Client] = []
+    try:
+        proc.stdout.readline()
+        bare = Client(port)
+        clients.append(bare)
+        bare.connect(1)
+        bare.m.mav.setup_signing_send(1, 1, key, 1 << 40)
+        if profile == "px4":
+            ack = bare.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+            assert ack.result == M.MAV_RESULT_ACCEPTED and not ack.get_signed()
+            assert not (tmp_path / "sysid-1.key").exists()
+            return
+        bare.m.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0,
+                                     0, 0, 0, 0, 0)
+        assert no_ack(bare)  # unsigned: refused
+        right = signed_client(port, key)
+        clients.append(right)
+        right.connect(1)
+        assert right.heartbeat_of(1, timeout=5.0).get_signed()  # it signs with the key now
+        assert (tmp_path / "sysid-1.key").read_text().strip() == key.hex()
+        ack = right.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+        assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_signed()
+        # its timestamps go on from the initial timestamp given
+        assert right.m.mav.signing.timestamp > 1 << 40
+    finally:
+        for c in clients:
+            c.close()
+        stop(proc)
