@@ -197,7 +197,8 @@ def test_a_vehicle_that_refuses_to_arm_is_reported_and_the_others_fly(tmp_path):
     r = json.loads((out / "report.json").read_text())
     v1, v2 = sorted(r["vehicle_runs"], key=lambda v: v["id"])
     assert v2["phase"] == "failed" and "not ready to arm within" in v2["error"]
-    assert "DENIED" in v2["error"] and v2["arm_refusals"] >= 2  # tried again, then given up
+    # ArduPilot answers a refused arm FAILED (GCS_Common.cpp handle_command_component_arm_disarm)
+    assert "FAILED" in v2["error"] and v2["arm_refusals"] >= 2  # tried again, then given up
     assert "VSIM_ARM_DENY" in v2["error"] and "takeoff" in v2["error"]
     assert not v2["armed_at_end"]
     assert v1["error"] is None and v1["phase"] == "done"

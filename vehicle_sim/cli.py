@@ -2,7 +2,8 @@
 
     vehicle-sim --sysid N --connect CONN [--profile px4|ardupilot] [--scene scene.npz]
                 [--home LAT,LON,ALT] [--speedup K] [--count N] [--shared-port]
-                [--signing-key-file PATH] ...
+                [--companion CONN] [--signing-key-file PATH] ...
+    vehicle-sim detector --scene SCENE.npz --connect CONN ...   (``vehicle_sim.detector``)
 
 Errors are one line naming the flag and what was expected, with exit code 2.
 SIGINT and SIGTERM stop the simulator cleanly (exit code 0).
@@ -62,6 +63,21 @@ def build_parser() -> argparse.ArgumentParser:
     a("--signing-key-file", type=str, default=None, metavar="PATH",
       help="MAVLink 2 signing key (64 hex characters): sign everything, accept only signed "
            "commands; timestamps are kept in PATH.timestamp")
+    a("--signing-store", type=str, default=None, metavar="DIR",
+      help="ArduPilot profile: where a key sent with SETUP_SIGNING is kept "
+           "(sysid-N.key; default: a fresh temporary directory)")
+    a("--companion", type=str, default=None, metavar="CONN",
+      help="a second link per vehicle (udpin/udpout, the port grows like --connect's) for "
+           "a companion computer; the vehicle forwards between its links as the firmware does")
+    a("--origin-offset", type=str, default="0,0,0", metavar="N,E,D",
+      help="the EKF origin relative to the start point (home), NED metres: local positions "
+           "are relative to it (D < 0: the origin is above home)")
+    a("--mavlink-mode", type=str, default="normal",
+      help="px4: the ground link's stream set, normal or onboard")
+    a("--no-camera", action="store_true", help="no simulated camera even with --scene")
+    a("--photo-interval", type=str, default=None, metavar="S",
+      help="the camera takes a photo every S simulated seconds in the air "
+           "(CAMERA_IMAGE_CAPTURED); default off")
     a("--link-outage", action="append", default=[], metavar="START:DURATION",
       help="fault injection: the radio link is dead (nothing sent, nothing received) for "
            "DURATION seconds from START seconds of simulated time (repeatable)")
@@ -147,18 +163,45 @@ def config_from_args(args: argparse.Namespace) -> tuple[SimConfig, float]:
     gust = _float("--gust", args.gust, lo=0.0, hi=50.0, what="m/s >= 0")
     fov = _float("--fov", args.fov, lo=0.0, hi=179.0, strict_lo=True, what="degrees in (0, 179]")
     params = _params(args.param, profile)
+    origin = tuple(_floats("--origin-offset", args.origin_offset, 3, "N,E,D in metres"))
+    if any(abs(v) > 10000 for v in origin):
+        raise CliError("--origin-offset",
+                       f"expected metres within 10 km, got {args.origin_offset!r}")
+    mode = args.mavlink_mode
+    if mode not in ("normal", "onboard"):
+        raise CliError("--mavlink-mode", f"expected normal or onboard, got {mode!r}")
+    if mode != "normal" and profile != "px4":
+        raise CliError("--mavlink-mode", "only with --profile px4 (ArduPilot has stream rates)")
+    photo = None if args.photo_interval is None else _float(
+        "--photo-interval", args.photo_interval, lo=0.0, hi=3600.0, strict_lo=True,
+        what="seconds > 0 and <= 3600")
     vehicles = []
     for k in range(count):
         vc = VehicleConfig(sysid=sysid + k, profile=profile, geo=geo, start_xy_m=starts[k],
                            seed=seed, gps_noise_m=noise, wind_ne_mps=wind, gust_sd_mps=gust,
-                           fov_deg=fov, params=params)
+                           fov_deg=fov, params=params, origin_offset_ned_m=origin,
+                           mavlink_mode=mode, camera=not args.no_camera,
+                           photo_interval_s=photo)
         vehicles.append(vc)
     _check_params(vehicles[0], scene)
     conns = [conn] if args.shared_port else [conn.with_port_offset(k) for k in range(count)]
+    companions = []
+    if args.companion is not None:
+        try:
+            comp = parse_conn(args.companion)
+        except ValueError as e:
+            raise CliError("--companion", str(e)) from None
+        if comp.port and comp.port + count - 1 > 65535 and not args.shared_port:
+            raise CliError("--companion", f"ports {comp.port}..{comp.port + count - 1} exceed "
+                                          "65535")
+        companions = [comp] if args.shared_port else [comp.with_port_offset(k)
+                                                      for k in range(count)]
     signing = _signing(args.signing_key_file)
     outages = tuple(_outage(t) for t in args.link_outage)
     return SimConfig(vehicles=vehicles, conns=conns, scene=scene, signing=signing,
-                     link_outages=outages), speedup
+                     link_outages=outages, companions=companions,
+                     signing_store=None if args.signing_store is None
+                     else Path(args.signing_store)), speedup
 
 
 def _outage(text: str) -> tuple[float, float]:
@@ -213,6 +256,11 @@ def _starts(text: str | None, scene: SceneTruth | None, count: int) -> list[tupl
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["detector"]:
+        from vehicle_sim import detector
+
+        return detector.main(argv[1:])
     args = build_parser().parse_args(argv)
     if args.version:
         from vehicle_sim import __version__
@@ -244,23 +292,30 @@ async def _serve(cfg: SimConfig, speedup: float) -> None:
     def ready(r: Running) -> None:
         for v in r.vehicles:
             link = next(link for link in r.links if v.sysid in link.endpoints)
-            host, port = link.bound
             signed = "" if link.signing is None else f", signed (key id {link.signing.key.key_id})"
-            print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {link.spec.mode}:"
-                  f"{host}:{port}" + (f" -> {link.spec.host}:{link.spec.port}"
-                                      if link.spec.mode == "udpout" else "") + signed,
-                  flush=True)
+            companion = next((c for c in r.companion_links if v.sysid in c.endpoints), None)
+            extra = "" if companion is None else f", companion {_where(companion)}"
+            print(f"vehicle-sim: sysid {v.sysid} {v.autopilot.name} on {_where(link)}" + extra
+                  + signed, flush=True)
 
     state = await run(cfg, ScaledClock(speedup), stop, ready)
-    malformed = sum(link.malformed for link in state.links)
-    datagrams = sum(link.datagrams for link in state.links)
+    links = state.links + state.companion_links
+    malformed = sum(link.malformed for link in links)
+    datagrams = sum(link.datagrams for link in links)
     print(f"vehicle-sim: stopped at t={state.t_s:.1f} s simulated; {datagrams} datagrams in, "
           f"{malformed} malformed" + _signing_summary(state), flush=True)
 
 
+def _where(link) -> str:
+    host, port = link.bound
+    out = f"{link.spec.mode}:{host}:{port}"
+    return out + (f" -> {link.spec.host}:{link.spec.port}" if link.spec.mode == "udpout" else "")
+
+
 def _signing_summary(state: Running) -> str:
     """``; signing: ...`` totals over the links (empty without signing)."""
-    stats = [link.signing.stats for link in state.links if link.signing is not None]
+    stats = [link.signing.stats for link in state.links + state.companion_links
+             if link.signing is not None]
     if not stats:
         return ""
     total = {k: sum(getattr(s, k) for s in stats)

@@ -1,7 +1,8 @@
 """One simulated vehicle: body, battery, autopilot profile, camera, wind and GPS noise.
 
 :meth:`SimVehicle.step` advances everything by one physics tick of simulated time.
-The local NED origin is the vehicle's home: its start point in the scene.
+The physics frame is NED from the vehicle's start point in the scene (its ground at
+power-on); the autopilot's home and EKF origin are points in it (``profiles.base``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from vehicle_sim.battery import Battery
 from vehicle_sim.camera import Camera, Detection
+from vehicle_sim.detection import Target
 from vehicle_sim.dynamics import KinematicState, Limits, PointMass, Wind
 from vehicle_sim.geo import DEFAULT_ORIGIN, GeoOrigin, LocalFrame
 from vehicle_sim.profiles import PROFILES, Autopilot
@@ -33,7 +35,18 @@ class VehicleConfig:
     gust_sd_mps: float = 0.0
     fov_deg: float = 90.0
     camera_rate_hz: float = 10.0
+    #: whether the vehicle carries the simulated camera (it needs a scene too)
+    camera: bool = True
     params: dict[str, float] = field(default_factory=dict)
+    #: the EKF origin relative to the start point (home at power-on), NED metres: a
+    #: negative down component puts the origin above home (``--origin-offset``)
+    origin_offset_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: PX4: the ground link's mavlink mode, "normal" or "onboard" (``--mavlink-mode``)
+    mavlink_mode: str = "normal"
+    #: the camera takes a photo every this many simulated seconds in the air (None: off)
+    photo_interval_s: float | None = None
+    #: Unix time at simulated time 0 (SYSTEM_TIME); None: the wall clock at creation
+    unix_start_s: float | None = None
 
 
 class SimVehicle:
@@ -49,13 +62,22 @@ class SimVehicle:
         profile = PROFILES[cfg.profile]
         self.autopilot: Autopilot = profile(
             body=self.body, battery=self.battery, fence_polygon_ned_m=self._fence_polygon(),
-            home_amsl_m=self.frame.home_wgs84[2],
+            start_amsl_m=self.frame.home_wgs84[2], origin_ned_m=cfg.origin_offset_ned_m,
+            measure=self.measured_pos_ned_m,
         )
+        if "MAV_SYSID" in self.autopilot.params.values:
+            self.autopilot.params.set("MAV_SYSID", cfg.sysid)
         for name, value in cfg.params.items():
             if not self.autopilot.params.set(name, value):
                 raise ValueError(f"parameter {name}={value}: unknown or out of range")
+        if cfg.unix_start_s is None:
+            from vehicle_sim.clock import unix_time_s
+
+            self.unix_start_s = unix_time_s()
+        else:
+            self.unix_start_s = cfg.unix_start_s
         self.camera: Camera | None = None
-        if scene is not None:
+        if scene is not None and cfg.camera:
             self.camera = Camera(targets_xy_m=scene.targets_xy_m, cell_m=scene.cell_m,
                                  fov_deg=cfg.fov_deg, ground_m=scene.ground_m)
         self.wind = Wind(mean_ne_mps=cfg.wind_ne_mps, gust_sd_mps=cfg.gust_sd_mps,
@@ -64,6 +86,8 @@ class SimVehicle:
         self.gps_offset_m = [0.0, 0.0, 0.0]
         self._next_look_s = 0.0
         self.new_detections: list[Detection] = []
+        #: camera frames not yet reported: (time, the targets in view)
+        self.frames: list[tuple[float, list[Target]]] = []
 
     def _fence_polygon(self) -> tuple[tuple[float, float], ...] | None:
         s = self.scene
@@ -90,6 +114,8 @@ class SimVehicle:
             if not st.on_ground:
                 e, n, _ = self.frame.ned_to_scene(*st.pos_ned_m)
                 self.new_detections.extend(self.camera.look(t_s, e, n, st.alt_m))
+                self.frames.append((t_s, list(self.camera.in_view)))
+                del self.frames[:-100]
 
     def _gps_step(self, dt_s: float) -> None:
         """GPS error: a first-order Gauss-Markov process (tau 10 s) of the given sd."""
@@ -112,6 +138,14 @@ class SimVehicle:
     def take_detections(self) -> list[Detection]:
         out, self.new_detections = self.new_detections, []
         return out
+
+    def take_frames(self) -> list[tuple[float, list[Target]]]:
+        out, self.frames = self.frames, []
+        return out
+
+    def scene_position(self) -> tuple[float, float, float]:
+        """The true position in the scene frame (ENU metres)."""
+        return self.frame.ned_to_scene(*self.body.pos)
 
 
 def default_start(scene: SceneTruth | None, index: int) -> tuple[float, float]:

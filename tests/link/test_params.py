@@ -166,7 +166,7 @@ def test_ardupilot_rtl_alt_in_centimetres_and_integers_c_cast(ardupilot_port):
 @BOTH
 def test_an_out_of_range_value_is_refused_with_the_value_in_force(profile, request):
     port = request.getfixturevalue(f"{profile}_port")
-    name, bad = ("RTL_RETURN_ALT", 500.0) if profile == "px4" else ("RTL_ALT", 100.0)
+    name, bad = ("RTL_RETURN_ALT", 500.0) if profile == "px4" else ("RTL_ALT", 10.0)
 
     async def body(link):
         before = await link.params.get_param(name)

@@ -9,7 +9,7 @@ import re
 import secrets
 
 import pytest
-from vsim_helpers import POS_ONLY, PX4_OFFBOARD, Client, M, free_udp_ports, sim_process
+from vsim_helpers import POS_ONLY, PX4_OFFBOARD, READY_ARGS, Client, M, free_udp_ports, sim_process
 
 from vehicle_sim.cli import main
 
@@ -44,7 +44,8 @@ def setpoint(c: Client) -> None:
 
 def offboard_after_streaming(streamers: list[Client], asker: Client) -> int:
     """``streamers`` send setpoints at 10 Hz for 1.6 s (wall); after 1.3 s ``asker`` asks
-    for OFFBOARD, which PX4 grants only on a setpoint stream it accepted for > 1 s."""
+    for OFFBOARD, which an armed PX4 grants only on a setpoint it accepted within
+    COM_OF_LOSS_T (offboardCheck.cpp)."""
     import select
 
     from vehicle_sim.clock import wall_seconds
@@ -83,7 +84,7 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
     key_path.write_text(key.hex() + "\n")
     port = free_udp_ports(1)
     args = ("--connect", f"udpin:127.0.0.1:{port}", "--speedup", "2",
-            "--signing-key-file", str(key_path))
+            "--signing-key-file", str(key_path), *READY_ARGS)
     proc = sim_process(*args)
     clients: list[Client] = []
     try:
@@ -112,8 +113,8 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
         ack = right.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_signed()
         assert right.heartbeat_of(1).base_mode & ARMED
-        assert right.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_ACCEPTED
-        # setpoints without the key never count as a stream: OFFBOARD is refused ...
+        # armed (disarmed, PX4 accepts every mode change: UserModeIntention::change),
+        # setpoints without the key never count as an offboard signal: OFFBOARD is refused
         assert offboard_after_streaming([bare, wrong], right) == M.MAV_RESULT_TEMPORARILY_REJECTED
         assert bare.heartbeat_of(1).custom_mode != PX4_OFFBOARD
         # ... while the same stream signed with the key makes it grantable
@@ -139,3 +140,42 @@ def test_pymavlink_with_the_key_commands_it_and_without_or_with_another_is_ignor
     assert counts["unsigned"] >= 11 and counts["wrongly signed"] >= 11
     assert counts["rejected"] >= 22 and counts["signed in"] >= 15
     assert key.hex() not in summary
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("profile", ["ardupilot", "px4"])
+def test_setup_signing_puts_a_key_on_the_ardupilot_profile_and_px4_ignores_it(tmp_path, profile):
+    """ArduPilot takes SETUP_SIGNING on any link (GCS_Signing.cpp handle_setup_signing)
+    and then refuses unsigned commands; PX4 at the tested commit has no handler."""
+    key = secrets.token_bytes(32)
+    port = free_udp_ports(1)
+    proc = sim_process("--connect", f"udpin:127.0.0.1:{port}", "--profile", profile,
+                       "--signing-store", str(tmp_path), *READY_ARGS)
+    clients: list[Client] = []
+    try:
+        proc.stdout.readline()
+        bare = Client(port)
+        clients.append(bare)
+        bare.connect(1)
+        bare.m.mav.setup_signing_send(1, 1, key, 1 << 40)
+        if profile == "px4":
+            ack = bare.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+            assert ack.result == M.MAV_RESULT_ACCEPTED and not ack.get_signed()
+            assert not (tmp_path / "sysid-1.key").exists()
+            return
+        bare.m.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0,
+                                     0, 0, 0, 0, 0)
+        assert no_ack(bare)  # unsigned: refused
+        right = signed_client(port, key)
+        clients.append(right)
+        right.connect(1)
+        assert right.heartbeat_of(1, timeout=5.0).get_signed()  # it signs with the key now
+        assert (tmp_path / "sysid-1.key").read_text().strip() == key.hex()
+        ack = right.command(M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)
+        assert ack.result == M.MAV_RESULT_ACCEPTED and ack.get_signed()
+        # its timestamps go on from the initial timestamp given
+        assert right.m.mav.signing.timestamp > 1 << 40
+    finally:
+        for c in clients:
+            c.close()
+        stop(proc)
