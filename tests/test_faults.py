@@ -83,8 +83,9 @@ def test_a_10_s_link_outage_is_survived_and_the_search_goes_on(tmp_path):
     """vehicle-sim cuts the radio link for 10 s mid-search (--link-outage, from the
     mission's sim_link_outages): the vehicle takes its failsafe (PX4 without RC: once the
     setpoints stop, NAV_RCL_ACT, by default a return), the agent notices the lost
-    heartbeat, and when the link returns it takes the vehicle back and the search finishes with every target found. One vehicle,
-    so no peer can end the search while it is cut off."""
+    heartbeat, and when the link returns it takes the vehicle back and the search
+    finishes with every target found. One vehicle, so no peer can end the search while
+    it is cut off."""
     from test_run import gcs_run, two_vehicle_mission
 
     two = two_vehicle_mission(tmp_path / "two.toml", "outage", budget_s=900.0)
