@@ -175,8 +175,15 @@ def spawn_sim(mission: Mission, v, connect: str, scene_path: Path, speedup: floa
         cmd += ["--link-outage", f"{start!r}:{duration!r}"]
     for name, value in v.sim_params.items():
         cmd += ["--param", f"{name}={value!r}"]
+    if any(v.sim_origin_offset_m):
+        cmd += ["--origin-offset", ",".join(repr(x) for x in v.sim_origin_offset_m)]
+    if v.sim_photo_interval_s is not None:
+        cmd += ["--photo-interval", repr(v.sim_photo_interval_s)]
     key_file = vehicle_key_file(mission.run, v)
-    if key_file is not None:  # the path only: the key never appears on a command line
+    if key_file is not None and mission.run.provision_signing:
+        # the simulator starts without a key and keeps the one SETUP_SIGNING gives it
+        cmd += ["--signing-store", str(log_path.parent / f"vehicle-sim{v.id}-signing")]
+    elif key_file is not None:  # the path only: the key never appears on a command line
         cmd += ["--signing-key-file", str(key_file.resolve())]
     log = open(log_path, "w")  # noqa: SIM115 - the child owns it; closed by the OS
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

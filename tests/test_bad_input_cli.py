@@ -362,6 +362,14 @@ CASES = [
       simulate(("[[vehicles]]", "[run]\nprovision_signing = true\n\n[[vehicles]]")),
       "m.toml", "run.provision_signing", "expected a signing key for every vehicle, but "
       "vehicles[0] has none"),
+    C("sim-origin-offset-short", "gcs",
+      simulate(("id = 1\n", "id = 1\nsim_origin_offset_m = [1.0, 2.0]\n")),
+      "m.toml", "vehicles[0].sim_origin_offset_m", "expected [north_m, east_m, down_m] within "
+      "10 km, got [1.0, 2.0]"),
+    C("sim-photo-interval-zero", "gcs",
+      simulate(("id = 1\n", "id = 1\nsim_photo_interval_s = 0\n")),
+      "m.toml", "vehicles[0].sim_photo_interval_s", "expected a number of seconds from 0.1 to "
+      "3600, got 0"),
     C("rtl-step-too-big", "gcs", simulate(("[[vehicles]]", "[run]\nrtl_alt_step_m = 50\n\n"
                                            "[[vehicles]]")),
       "m.toml", "run.rtl_alt_step_m", "expected a number of metres from 0 to 20, got 50"),

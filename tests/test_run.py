@@ -106,7 +106,9 @@ def demo(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("demo")
     mission = demo_variant(tmp, {2: "ardupilot"})
     out = tmp / "out"
-    proc = gcs_run(mission, out)
+    # 5x: the planners share the ground process with the setpoint streams, so a stall of
+    # 40 ms of wall time while all three plan at once is 0.4 s of mission time at 10x
+    proc = gcs_run(mission, out, speedup=5, timeout_s=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return mission, out, json.loads((out / "report.json").read_text()), proc
 

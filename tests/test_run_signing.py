@@ -96,3 +96,35 @@ def test_a_signed_mission_flies_and_the_key_appears_nowhere(tmp_path):
         assert not any(form in b for b in blobs)
     # the timestamps were kept beside the key, ahead of the last one used
     assert int((tmp_path / "fleet.key.timestamp").read_text()) > 0
+
+
+def test_provision_signing_puts_the_key_on_each_vehicle_then_flies_signed(tmp_path):
+    """run.provision_signing: the simulators (ArduPilot profile) start without a key, the
+    ground sends each its key with SETUP_SIGNING before preflight, and the mission flies
+    signed on both sides."""
+    key_hex = secrets.token_hex(32)
+    (tmp_path / "fleet.key").write_text(key_hex + "\n")
+    mission = two_vehicle_mission(
+        tmp_path / "prov.toml", "prov", budget_s=400.0,
+        tables=KEY_TABLE + "provision_signing = true\n",
+        vehicle2='autopilot = "ardupilot"\n')
+    text = mission.read_text().replace("id = 1\n", 'id = 1\nautopilot = "ardupilot"\n', 1)
+    mission.write_text(text)
+    out = tmp_path / "out"
+    proc = gcs_run(mission, out, timeout_s=150)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    r = json.loads((out / "report.json").read_text())
+    assert r["targets_found"] == r["targets_total"] == 3
+    for v in r["vehicle_runs"]:
+        assert v["autopilot"] == "ardupilot" and v["error"] is None, v
+        assert v["landed_at_end"] and not v["armed_at_end"], v
+        s = v["link"]["signing"]
+        assert s["signed_in"] > 500 and s["rejected"] == 0, s
+        log = (out / f"vehicle-sim{v['id']}.log").read_text()
+        # started unsigned (no key on its command line), ended signing with the key
+        assert "signed (key id" not in log.splitlines()[0] and "signed in" in log, log
+        store = out / f"vehicle-sim{v['id']}-signing" / f"sysid-{v['id']}.key"
+        assert store.read_text().strip() == key_hex
+    blobs = [proc.stdout.encode(), proc.stderr.encode(), (out / "report.md").read_bytes()]
+    for form in key_forms(key_hex):
+        assert not any(form in b for b in blobs)

@@ -29,6 +29,8 @@ autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsd
 connection = "udpin:0.0.0.0:14541"      # the GCS side; default with --sim: a free port
 sim_params = { COM_OF_LOSS_T = 2.0 }    # vehicle-sim --param values (--sim only)
 sim_link_outages = [[60.0, 10.0]]       # vehicle-sim --link-outage START:DURATION (--sim only)
+sim_origin_offset_m = [3.0, -2.0, -1.5] # vehicle-sim --origin-offset N,E,D (--sim only)
+sim_photo_interval_s = 2.0              # vehicle-sim --photo-interval S (--sim only)
 signing_key_file = "v1.key"             # this vehicle's own key, instead of run's
 ```
 
@@ -214,7 +216,8 @@ def check_shared_keys(path: Path, run: RunSpec, vehicles: Sequence[Any]) -> None
 def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict[str, Any]:
     """``autopilot``, ``connection`` and ``sim_params`` of one [[vehicles]] table."""
     out: dict[str, Any] = {"autopilot": "px4", "connection": None, "sim_params": {},
-                           "signing_key_file": None, "sim_link_outages": ()}
+                           "signing_key_file": None, "sim_link_outages": (),
+                           "sim_origin_offset_m": (0.0, 0.0, 0.0), "sim_photo_interval_s": None}
     if "autopilot" in table:
         v = table["autopilot"]
         if v not in AUTOPILOTS:
@@ -257,4 +260,17 @@ def parse_vehicle_flight(path: Path, prefix: str, table: dict[str, Any]) -> dict
                                    "expected a list of [start_s, duration_s] (start >= 0, "
                                    f"duration > 0), got {show(spans)}")
         out["sim_link_outages"] = tuple((float(a), float(d)) for a, d in spans)
+    if "sim_origin_offset_m" in table:
+        v = table["sim_origin_offset_m"]
+        if not (isinstance(v, list) and len(v) == 3 and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                and abs(x) <= 10000 for x in v)):
+            raise MissionFileError(path, f"{prefix}.sim_origin_offset_m",
+                                   f"expected [north_m, east_m, down_m] within 10 km, got "
+                                   f"{show(v)}")
+        out["sim_origin_offset_m"] = tuple(float(x) for x in v)
+    if "sim_photo_interval_s" in table:
+        out["sim_photo_interval_s"] = number_field(
+            path, f"{prefix}.sim_photo_interval_s", table["sim_photo_interval_s"],
+            "a number of seconds from 0.1 to 3600", lambda x: 0.1 <= x <= 3600)
     return out

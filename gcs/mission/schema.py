@@ -92,7 +92,7 @@ _VEHICLE_KEYS = {
     "start": "[x_m, y_m], two finite numbers",
 }
 _VEHICLE_OPTIONAL = ("autopilot", "connection", "sim_params", "signing_key_file",
-                     "sim_link_outages")
+                     "sim_link_outages", "sim_origin_offset_m", "sim_photo_interval_s")
 #: planners that expand the lookahead tree (gcs.planner.registry)
 TREE_PLANNERS = ("lookahead", "lookahead-paper")
 
@@ -110,6 +110,10 @@ class VehicleSpec:
     signing_key_file: Path | None = None
     #: --sim fault injection: (start, duration) of simulated time with the link cut
     sim_link_outages: tuple[tuple[float, float], ...] = ()
+    #: --sim: the simulated EKF origin relative to the start point (home), NED metres
+    sim_origin_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: --sim: the simulated camera also takes a photo this often (s; None: no photos)
+    sim_photo_interval_s: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
