@@ -51,6 +51,11 @@ AUTOPILOT_ENCODING = {M.MAV_AUTOPILOT_PX4: BYTEWISE, M.MAV_AUTOPILOT_ARDUPILOTME
 #: the RTL altitude parameter of each autopilot, and its units per metre
 RTL_ALTITUDE = {M.MAV_AUTOPILOT_ARDUPILOTMEGA: ("RTL_ALT", 100.0),  # cm
                 M.MAV_AUTOPILOT_PX4: ("RTL_RETURN_ALT", 1.0)}  # m
+#: the parameter whose 0 turns the return's altitude cone off, so that the return climbs
+#: to the RTL altitude wherever it starts (ArduCopter mode_rtl.cpp compute_return_target:
+#: RTL_CONE_SLOPE below 0.5 is no cone; PX4 parameters.json RTL_CONE_ANG 0: "No cone,
+#: always climb to RTL_RETURN_ALT above destination")
+RTL_CONE = {M.MAV_AUTOPILOT_ARDUPILOTMEGA: "RTL_CONE_SLOPE", M.MAV_AUTOPILOT_PX4: "RTL_CONE_ANG"}
 NAME_CHARS = 16
 
 
@@ -188,6 +193,14 @@ class ParamClient:
         name, per_m = RTL_ALTITUDE[autopilot]
         value = round(alt_m * per_m) if per_m != 1 else alt_m
         return await self.set_param(name, value, **kw) / per_m
+
+    async def set_rtl_cone_off(self, **kw) -> float:
+        """Turn the return's altitude cone off (RTL_CONE); returns the value in force."""
+        autopilot = self._autopilot()
+        if autopilot not in RTL_CONE:
+            raise ParamError(self.target_system, "RTL cone", "expected a PX4 or ArduPilot "
+                             f"vehicle (HEARTBEAT autopilot 12 or 3), got {autopilot}")
+        return await self.set_param(RTL_CONE[autopilot], 0, **kw)
 
     def _check_name(self, name: str) -> bytes:
         raw = name.encode("ascii", errors="replace")

@@ -109,6 +109,13 @@ def tlog_messages(path: Path, kinds: list[str]) -> list:
     return out
 
 
+def in_rtl(autopilot: str, custom_mode: int) -> bool:
+    """ArduCopter mode 6 RTL; PX4 main mode 4 (AUTO), sub mode 5 (RTL)."""
+    if autopilot == "ardupilot":
+        return custom_mode == 6
+    return (custom_mode >> 16) & 0xFF == 4 and custom_mode >> 24 == 5
+
+
 def prepare(tmp_path: Path, autopilot: str, start_mission_fleet, run: str = "", **fleet_kw):
     """The mission, its scene file and a started fleet at its start points; then the
     mission again with the fleet's connection strings."""
@@ -154,13 +161,31 @@ def check_flown(r: dict, out: Path, autopilot: str, proc) -> None:
     scale = 100.0 if autopilot == "ardupilot" else 1.0
     for v in r["vehicle_runs"]:
         msgs = tlog_messages(out / f"vehicle{v['id']}.tlog",
-                             ["PARAM_VALUE", "SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT"])
+                             ["PARAM_VALUE", "SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT",
+                              "GLOBAL_POSITION_INT"])
+        # the return climbed to its own altitude (the cone off: RTL_CONE_SLOPE / _ANG 0)
+        cone = "RTL_CONE_SLOPE" if autopilot == "ardupilot" else "RTL_CONE_ANG"
+        assert [msg.param_value for msg in msgs if msg.get_type() == "PARAM_VALUE"
+                and msg.param_id == cone][-1:] == [0.0], cone
+        returning, top = False, 0.0
+        for msg in msgs:
+            if msg.get_srcComponent() != 1:
+                continue
+            if msg.get_type() == "HEARTBEAT":
+                returning = returning or in_rtl(autopilot, msg.custom_mode)
+            elif msg.get_type() == "GLOBAL_POSITION_INT" and returning:
+                top = max(top, msg.relative_alt / 1000.0)
+        # within half the 5 m step of its own altitude (climbs overshoot a little), so
+        # no two returns share an altitude band
+        assert abs(top - v["rtl_alt_m"]) < 2.5, (v["id"], top, v["rtl_alt_m"])
         values = [msg.param_value for msg in msgs if msg.get_type() == "PARAM_VALUE"
                   and msg.param_id == param]
         # the vehicle answered the PARAM_SET with the new return altitude
         assert values and abs(values[-1] - v["rtl_alt_m"] * scale) < 1e-3, (param, values)
         setpoints = [msg for msg in msgs if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-        assert len(setpoints) == v["link"]["setpoints_sent"] > 100
+        # every setpoint sent is in the tlog (a vehicle that arrived when the others had
+        # nearly finished may have sent few)
+        assert len(setpoints) == v["link"]["setpoints_sent"] > 0
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])

@@ -103,7 +103,9 @@ def test_home_is_set_again_at_arming_to_the_measured_position(start_sim, profile
         armed_home = c.recv("HOME_POSITION", timeout=1.0)  # pushed, not requested
     else:
         assert c.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION).result == 0
-        armed_home = c.recv("HOME_POSITION")
+        # one sent after the arm was acknowledged (a streamed one sent before may be
+        # buffered: the px4 profile streams HOME_POSITION on a normal-mode link)
+        armed_home = c.recv("HOME_POSITION", timeout=5.0, fresh=True)
     moved = abs(armed_home.x - boot_home.x) + abs(armed_home.y - boot_home.y)
     assert 0.005 < moved < 10.0
     ap = sim.running.vehicles[0].autopilot

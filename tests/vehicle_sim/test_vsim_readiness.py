@@ -78,4 +78,4 @@ def test_px4_boot_sequence_prearm_and_arming_refusals(start_sim):
     # Hold is armable
     assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 3).result == M.MAV_RESULT_ACCEPTED
     assert c.command(ARM, 1).result == M.MAV_RESULT_ACCEPTED
-    c.recv("STATUSTEXT", cond=lambda s: s.text == "Armed by External Command")
+    c.recv("STATUSTEXT", cond=lambda s: s.text == "Armed by external command")

@@ -232,7 +232,7 @@ class ArduPilotAutopilot(Autopilot):
         return None
 
     def on_origin_set(self) -> None:
-        # libraries/AP_NavEKF3/AP_NavEKF3_PosVelFusion.cpp: "EKF3 IMU%u origin set"
+        # libraries/AP_NavEKF3/AP_NavEKF3_Control.cpp: "EKF3 IMU%u origin set"
         self.note(SEV_INFO, "EKF3 IMU0 origin set")
 
     def on_position_valid(self) -> None:

@@ -55,8 +55,10 @@ OFFBOARD_LOSS_NEEDS_RC = (0, 1, 2)
 RCL_ACTIONS = {1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}
 # GF_ACTION: 0 none, 1 warning, 2 hold, 3 return, 5 land (4 terminate is not simulated)
 FENCE_ACTIONS = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 5: Action.LAND}
-# COM_LOW_BAT_ACT (simplified): 0 warning, 1 return, 2 land
-BATTERY_ACTIONS = {0: Action.WARN, 1: Action.RTL, 2: Action.LAND}
+# COM_LOW_BAT_ACT at the critical level (its values in the tested build's parameters.json:
+# 0 warning, 2 land, 3 return at critical, land at emergency; the emergency level is not
+# simulated, so 3 returns). Default 3: the SITL's etc/init.d-posix/rcS sets it.
+BATTERY_ACTIONS = {0: Action.WARN, 2: Action.LAND, 3: Action.RTL}
 # NAV_DLL_ACT: 0 disabled, 1 hold, 2 return, 3 land
 DLL_ACTIONS = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}
 #: modes that prevent arming (ModeUtil/mode_requirements.cpp mode_req_prevent_arming)
@@ -82,7 +84,7 @@ PX4_PARAMS = [
     _p("GF_MAX_VER_DIST", 120.0, 0.0, 10000.0, "max altitude above home, m (0 off)"),
     _p("BAT_LOW_THR", 0.15, 0.12, 0.5, "low battery warning level"),
     _p("BAT_CRIT_THR", 0.07, 0.05, 0.25, "critical level: COM_LOW_BAT_ACT"),
-    _p("COM_LOW_BAT_ACT", 1, 0, 2, "battery failsafe action", is_int=True),
+    _p("COM_LOW_BAT_ACT", 3, 0, 3, "battery failsafe action", is_int=True),
     _p("MIS_TAKEOFF_ALT", 2.5, 0.0, 80.0, "takeoff altitude, m"),
     _p("MPC_TKO_SPEED", 1.5, 1.0, 5.0, "takeoff climb speed, m/s"),
     _p("MPC_LAND_SPEED", 0.7, 0.6, 2.0, "landing descent speed, m/s"),
@@ -238,9 +240,9 @@ class Px4Autopilot(Autopilot):
         return None
 
     def on_armed(self, t_s: float) -> None:
-        """Commander::arm: "Armed by External Command"; with COM_HOME_EN home is re-set
+        """Commander::arm: "Armed by external command"; with COM_HOME_EN home is re-set
         (HomePosition::setHomePosition)."""
-        self.note(SEV_INFO, "Armed by External Command")
+        self.note(SEV_INFO, "Armed by external command")
         if self.params["COM_HOME_EN"] and self.origin_valid:
             self.set_home(self._measure())
         if self.mode is Mode.TAKEOFF:

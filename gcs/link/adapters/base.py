@@ -180,10 +180,13 @@ class Autopilot:
 
     async def set_return_altitude(self, alt_m: float) -> None:
         """The vehicle's RTL altitude (metres above home: ArduPilot RTL_ALT in cm, PX4
-        RTL_RETURN_ALT), so vehicles returning at once do not share an altitude; a vehicle
-        that does not take it is not flown (PreflightError)."""
+        RTL_RETURN_ALT), so vehicles returning at once do not share an altitude, and its
+        altitude cone off (gcs.link.params.RTL_CONE: with the cone a return that starts
+        near home stays lower, at an altitude another vehicle may share); a vehicle that
+        does not take both is not flown (PreflightError)."""
         try:
             await self.link.params.set_rtl_altitude_m(alt_m)
+            await self.link.params.set_rtl_cone_off()
         except ParamError as e:
             raise PreflightError(self.link.sysid, f"return altitude {alt_m:g} m not set: "
                                                   f"{e.name}: {e.reason}") from None
