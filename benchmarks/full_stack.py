@@ -40,6 +40,29 @@ def setpoint_times(tlog: Path) -> np.ndarray:
     return np.asarray(t)
 
 
+#: the flight mode the ground flies the search in: PX4 OFFBOARD (main mode 6 of
+#: custom_mode bits 16-23), ArduCopter GUIDED (4)
+SEARCH_MODE = {"px4": lambda cm: (cm >> 16) & 0xFF == 6, "ardupilot": lambda cm: cm == 4}
+
+
+def failsafe_t(tlog: Path, t0: float, t_end: float, autopilot: str = "px4") -> float | None:
+    """When the vehicle left the search mode on its own during the search (tlog time of
+    its first HEARTBEAT in another mode between ``t0`` and ``t_end``; None: it never did).
+    The ground ends the search before it commands the return, so any such change in
+    that window is the vehicle's failsafe."""
+    in_search = SEARCH_MODE["px4" if autopilot == "mavsdk" else autopilot]
+    m = mavutil.mavlink_connection(str(tlog))
+    try:
+        while (msg := m.recv_match(type="HEARTBEAT")) is not None:
+            if msg.get_srcComponent() != 1 or msg.type == 6:  # the autopilot's own only
+                continue
+            if t0 <= m.timestamp <= t_end and not in_search(msg.custom_mode):
+                return m.timestamp
+    finally:
+        m.close()
+    return None
+
+
 def stream_stats(t: np.ndarray, hz: float) -> dict:
     d = np.diff(t)
     edges = np.arange(t[0], t[-1] - 1.0, 1.0)

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gcs.clock import Clock
+from gcs.deadlines import StreamStats
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.codec import M
@@ -39,7 +40,8 @@ from gcs.link.provision import provision_signing
 from gcs.link.signing import SigningKey, TimestampStore
 from gcs.peers.crdt import CoverageSummary, CoverageSync
 from gcs.peers.memory import PeerBus, TargetReport
-from gcs.planner.base import VehicleState
+from gcs.planner.base import Plan, VehicleState
+from gcs.planning import RemotePlanning, ThreadPlanning
 from gcs.safety import Checked, CorrectionLog, SafetyEnvelope, Setpoint, predict
 from gcs.searcher import PeerState, Searcher
 from gcs.track import Track
@@ -74,6 +76,9 @@ class AgentConfig:
     #: detections not matched to a known target that lie this close (m) to an earlier
     #: one are the same object (a detector re-reports what it tracks)
     same_object_m: float = 1.5
+    #: a plan whose setpoint on arrival lies farther than this (m) from the vehicle was
+    #: made from a state too old to fly (gcs run: one step at top speed)
+    stale_plan_m: float = 5.0
 
     def __post_init__(self) -> None:
         if not self.setpoint_hz >= 10.0:
@@ -140,6 +145,10 @@ class AgentRecord:
     #: link outages survived: lost_t_s, back_t_s (mission time), mode_back (the mode
     #: the vehicle's failsafe had put it in)
     link_outages: list[dict] = field(default_factory=list)
+    #: plans dropped because they started too far from where the vehicle had got to
+    stale_plans: int = 0
+    #: mission time from asking for each plan to flying it (gcs.planning)
+    plan_latency_s: list[float] = field(default_factory=list)
 
 
 class Agent:
@@ -165,6 +174,11 @@ class Agent:
         self._peer_offset: dict[int, float] = {}
         self._offset_outliers: dict[int, list[float]] = {}  # ages off the offset, in a row
         self._plan_task: asyncio.Future | None = None
+        self._plan_asked_s = 0.0
+        #: where the plans are made (gcs.planning): a pool worker, or a thread here
+        self.planning: ThreadPlanning | RemotePlanning = ThreadPlanning()
+        #: every interval between two setpoints sent (mission time; gcs.deadlines)
+        self.stream_stats = StreamStats(1.0 / config.setpoint_hz)
         #: scene x, y of every object the team found, by key (own and heard)
         self.found_xy: dict[int, tuple[float, float]] = {}
         self._deferred_looks: list[np.ndarray] = []
@@ -254,6 +268,7 @@ class Agent:
                 await self._search(abort)
                 return
             except VehicleLost:
+                self.stream_stats.pause(self.clock.now())
                 t_lost = self.clock.now() - (self._t0 or 0.0)
                 rec.phase = "link lost"
                 log.warning("vehicle %d: link lost at t = %.1f s; waiting %g s for it",
@@ -327,6 +342,7 @@ class Agent:
 
     async def _come_home(self, stream: asyncio.Task | None) -> None:
         rec = self.record
+        self.stream_stats.pause(self.clock.now())  # the search's stream has ended
         s = self.ap.state
         if rec.lost:  # nothing to command over a dead link
             if stream is not None:
@@ -402,6 +418,7 @@ class Agent:
             self.ap.send_setpoint(f.scene_to_ned(float(p[0]), float(p[1]),
                                                  f.home_u_m + float(p[2])),
                                   enu_to_ned(*map(float, v)), enu_to_ned(*map(float, a)))
+            self.stream_stats.sent(self.clock.now())
         return checked
 
     def start_time(self, t0: float) -> None:
@@ -430,19 +447,23 @@ class Agent:
         cfg, sr = self.cfg, self.searcher
         self._collect_plan()
         replanning = self._plan_task is not None
-        if not replanning:
+        # a planner on a thread here reads this belief while it plans: peers and looks
+        # wait for the plan; a pool worker plans from its own replica (gcs.planning)
+        defer = replanning and self.planning.shares_belief
+        if not defer:
             self._hear(t)
-        self._observe(t, defer=replanning)
+        self._observe(t, defer=defer)
         self._detections(t)
         reason = self._end_reason(t, abort)
         if reason is not None:
             return reason
         state = self._vehicle_state(t)
         if not replanning and sr.due(t):
-            # the planner runs on a worker thread so the setpoint stream never stalls;
-            # meanwhile the old trajectory is flown and looks are queued (gcs.sim applies
-            # them in the same order: look, plan, fly)
-            self._plan_task = asyncio.ensure_future(asyncio.to_thread(sr.replan, t, state))
+            # the plan is made elsewhere (gcs.planning) so the setpoint stream never
+            # waits for it; meanwhile the old trajectory is flown and looks are queued
+            # (gcs.sim applies them in the same order: look, plan, fly)
+            self._plan_task = asyncio.ensure_future(self.planning.plan(sr, t, state))
+            self._plan_asked_s, self._plan_asked_t = self.clock.now(), t
         self._idle(t, state)
         if sr.plan is None:
             self._send(self._hold, t)
@@ -462,12 +483,37 @@ class Agent:
         if task is None or not task.done():
             return
         self._plan_task = None
-        plan = task.result()  # a planner error ends this vehicle's search (reported)
-        modes = self.record.plan_modes
-        modes[plan.mode] = modes.get(plan.mode, 0) + 1
+        plan, step_s = task.result()  # a planner error ends this vehicle's search (reported)
+        self.record.plan_latency_s.append(self.clock.now() - self._plan_asked_s)
+        plan, t_plan = self._flyable(plan)
+        if plan is None:
+            self.record.stale_plans += 1
+            self.searcher.plan = None  # hold (self._hold), and plan again from here
+        else:
+            self.searcher.take_plan(t_plan, plan, step_s)
+            modes = self.record.plan_modes
+            modes[plan.mode] = modes.get(plan.mode, 0) + 1
         for p in self._deferred_looks:
             self.searcher.observe(p)
         self._deferred_looks.clear()
+
+    def _flyable(self, plan: Plan) -> tuple[Plan | None, float]:
+        """The plan to fly now and the time it counts as made, or None. A plan made from
+        the state at ``t_ask`` is flown as made while its setpoint now lies within
+        ``stale_plan_m`` of the vehicle. A plan that took longer is flown from its start,
+        shifted to now, if the vehicle is still there (it held); otherwise it would be
+        a jump, and the vehicle holds where it is instead."""
+        own, t_ask = self._own_m(), self._plan_asked_t
+        t = t_ask + (self.clock.now() - self._plan_asked_s)
+        if own is None:
+            return plan, t_ask
+        traj, near = plan.trajectory, self.cfg.stale_plan_m
+        if np.hypot(*(traj.sample(t)[0] - own[:2])) <= near:
+            return plan, t_ask
+        if np.hypot(*(traj.sample(t_ask)[0] - own[:2])) <= 0.5 * near:
+            return replace(plan, trajectory=replace(traj, t0_s=traj.t0_s + t - t_ask)), t
+        self._hold = Setpoint.hold([own[0], own[1], self.cfg.search_alt_m])
+        return None, t
 
     def _end_reason(self, t: float, abort: asyncio.Event) -> str | None:
         cfg, rec, s = self.cfg, self.record, self.ap.state
@@ -561,7 +607,7 @@ class Agent:
             elif isinstance(msg, PeerState):
                 self.searcher.hear(msg)
             elif isinstance(msg, CoverageSummary) and self.coverage is not None:
-                self.coverage.incoming(msg, self.searcher.belief)  # the planner is idle here
+                self.coverage.incoming(msg, self.searcher.belief)  # no planner reads it now
                 rec.coverage_merged += 1
                 rec.team_found.update(self.coverage.replica.found)
                 for d in self.coverage.replica.found.values():

@@ -1,7 +1,9 @@
 """Live progress of ``gcs run``: redrawn in place on a terminal, a plain line log otherwise.
 
 Shows targets found, coverage (share of the map any vehicle has looked at), mission
-time, and each vehicle's phase, flight mode and battery.
+time, and each vehicle's phase, flight mode and battery, with a warning on a vehicle whose
+setpoint stream falls behind (an interval of more than three periods among its last
+setpoints, :meth:`gcs.deadlines.StreamStats.behind_s`).
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ class LiveStatus:
             batt = "--" if s.battery_fraction is None else f"{s.battery_fraction:3.0%}"
             mode = a.ap.mode_name(s) if s.heartbeat_t_s is not None else "-"
             err = f"  {a.record.error}" if a.record.error else ""
+            late = a.stream_stats.behind_s(runner.clock.now()) if a._streaming else None
+            if late is not None:
+                err = f"  SETPOINTS BEHIND: gap {late:.1f} s{err}"
             rows.append(f"  vehicle {a.cfg.vehicle_id:>3} {a.ap.name:<9} {a.record.phase:<10} "
                         f"{mode:<14} battery {batt}{'  armed' if s.armed else ''}{err}")
         return head, rows

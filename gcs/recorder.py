@@ -4,7 +4,7 @@
   origin (Unix time of clock 0) and speedup, each vehicle's ground connection with its
   bound port, the vehicle-sim PIDs under ``--sim``.
 - ``search`` (synced): the common search start, clock time ``t0_clock_s``.
-- ``detection`` (synced before anyone is told): vehicle, target key, search time
+- ``detection`` (written before anyone is told): vehicle, target key, search time
   ``t_s``, scene x/y, WGS84, the vehicle's path length, the detector's component.
 - ``snapshot`` (synced), every ``[run] snapshot_period_s`` of mission time during the
   search and at every detection: each vehicle's belief values and looked-at cells
@@ -14,6 +14,10 @@
   ``command``: every COMMAND_LONG sent. Both are synced once a second of mission time.
 - ``resume`` (synced): a restarted ground service took over; ``end`` (synced): the
   mission ended (a normal end or Ctrl-C), so it cannot be resumed.
+
+Records are written on the event loop as they happen (a process that dies loses none);
+"synced" means an fsync follows at once on the journal's worker thread, so a slow disk
+never holds the event loop and its setpoint streams.
 """
 
 from __future__ import annotations
@@ -47,11 +51,18 @@ class JournalRecorder:
         self._samples_done: dict[int, tuple[int, int]] = {}
         self.snapshots = 0
         # snapshots are copied on the event loop, encoded and written on one worker
-        # thread (in order): a large belief must not stall the setpoint streams
+        # thread (in order), and every fsync runs there too: a large belief or a slow
+        # disk must not stall the setpoint streams
         self._snapshot_worker = ThreadPoolExecutor(1, thread_name_prefix="journal")
 
     def append(self, record: dict[str, Any], *, sync: bool) -> None:
-        self.writer.append({"clock_s": self.clock.now(), **record}, sync=sync)
+        """Write ``record`` now; ``sync``: fsync it next, on the worker thread."""
+        self.writer.append({"clock_s": self.clock.now(), **record})
+        if sync:
+            self._sync_soon()
+
+    def _sync_soon(self) -> None:
+        self._snapshot_worker.submit(self.writer.sync)
 
     def watch(self, agent, link) -> None:
         """Journal this agent's detections and its link's commands."""
@@ -144,7 +155,7 @@ class JournalRecorder:
                     while next_snap <= now:
                         next_snap += self.snapshot_period_s
             if now >= next_sync:
-                self.writer.sync()
+                self._sync_soon()
                 next_sync += SYNC_PERIOD_S
             await self.clock.sleep_until(min(next_state, next_sync))
 

@@ -8,6 +8,9 @@ starts, so no port can be taken in between. The mission's search starts for all
 vehicles at once, when every vehicle is holding at the search altitude (or failed):
 that instant is t = 0 of the mission time, as in ``gcs simulate``.
 
+Plans are made in planner worker processes (:mod:`gcs.planning`), so the setpoint
+streams and the MAVLink I/O on this process's event loop never wait for a planner.
+
 SIGINT/SIGTERM set the abort flag: every airborne vehicle returns home and lands; a
 second signal stops waiting. The simulators are stopped in every case.
 
@@ -62,6 +65,7 @@ from gcs.peers.crdt import CoverageSync
 from gcs.peers.live import peer_buses
 from gcs.planner.base import PlannerContext
 from gcs.planner.registry import make_planner
+from gcs.planning import PlannerPool, default_workers
 from gcs.recorder import JournalRecorder, start_record
 from gcs.resume import ResumePlan, restore_agent, stop_pids
 from gcs.safety import live_envelope, prior_inside
@@ -95,6 +99,8 @@ class RunResult:
     search_start_clock_s: float | None = None
     #: each vehicle's clock against the mission clock (gcs.link.timecheck)
     vehicle_clocks: dict[int, ClockRatio] = field(default_factory=dict)
+    #: PIDs of the planner worker processes (gcs.planning; empty: planning on threads)
+    planner_pids: list[int] = field(default_factory=list)
 
 
 def target_key_for(scene: Scene):
@@ -238,9 +244,6 @@ class MissionRunner:
 
     async def run(self) -> RunResult:
         m = self.mission
-        # planner threads must not hold the event loop (and so the setpoint streams)
-        # for the default 5 ms at a time: at speedup 20 that is 0.1 s of mission time
-        sys.setswitchinterval(0.001)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         wall0 = perf_timer()
         loop = asyncio.get_running_loop()
@@ -251,12 +254,23 @@ class MissionRunner:
         result = RunResult(mission=m, scene=self.scene, agents=[], links={}, connections={},
                            out_dir=self.out_dir, speedup=self.speedup)
         self.recorder = self._journal()
+        workers = m.run.planner_workers
+        if workers is None:
+            workers = default_workers(len(m.vehicles))
+        self.pool = PlannerPool(workers) if workers > 0 else None
+        if self.pool is None:
+            # planner threads must not hold the event loop (and so the setpoint streams)
+            # for the default 5 ms at a time: at speedup 20 that is 0.1 s of mission time
+            sys.setswitchinterval(0.001)
         try:
             with peer_buses(m, self.clock, n_cells=self.scene.prior.size) as self._buses:
                 await self._open(result)
                 await self._fly(result)
             self.recorder.end(aborted=self.abort.is_set())
         finally:
+            if self.pool is not None:
+                result.planner_pids = self.pool.pids
+                self.pool.close()
             stop_sims(self.procs)
             if self.resume is not None and self.sim:  # not our children: by PID
                 stop_pids(self.resume.sim_pids)
@@ -327,6 +341,7 @@ class MissionRunner:
                               peers_elsewhere=self._peers_elsewhere(),
                               relaunch=m.run.relaunch_after_failsafe or self.relaunch,
                               same_object_m=1.5 * scene.grid.cell_m,
+                              stale_plan_m=m.search.vmax_mps * m.search.step_s,
                               rtl_alt_m=m.run.rtl_alt_for(fleet_ids.index(v.id)))
             adapter = make_adapter(v.autopilot, link, min_battery=m.run.min_battery,
                                    ready_timeout_s=m.run.preflight_timeout_s,
@@ -341,6 +356,8 @@ class MissionRunner:
             result.agents.append(Agent(config=cfg, searcher=searcher, adapter=adapter, geo=geo,
                                        bus=self._buses[v.id], clock=self.clock,
                                        target_key=key, coverage=coverage, envelope=envelope))
+            if self.pool is not None:
+                result.agents[-1].planning = self.pool.planning_for(v.id)
             if m.run.provision_signing:
                 key_file_key = self._key(v)
                 if key_file_key is not None:
@@ -413,6 +430,8 @@ class MissionRunner:
                 from gcs.clock import with_deadline
 
                 await with_deadline(self.clock, ready, self.clock.now() + READY_TIMEOUT_S)
+            if self.pool is not None:
+                result.planner_pids = await self.pool.started()
             t0 = self.clock.now()
             if self.resume is not None and self.resume.t0_clock_s is not None:
                 t0 = self.resume.t0_clock_s  # the search goes on: mission time continues

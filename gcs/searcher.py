@@ -124,12 +124,22 @@ class Searcher:
         )
 
     def replan(self, now_s: float, state: VehicleState) -> Plan:
+        return self.take_plan(now_s, *self.compute(now_s, state))
+
+    def compute(self, now_s: float, state: VehicleState) -> tuple[Plan, float | None]:
+        """A plan from the state at ``now_s`` and its compute time, not yet flown."""
         t0 = self._timer() if self._timer else 0.0
-        self.plan = self.planner.step(now_s, state, self.peer_positions(now_s), self.belief)
-        if self._timer:
-            self.step_s.append(self._timer() - t0)
+        plan = self.planner.step(now_s, state, self.peer_positions(now_s), self.belief)
+        return plan, (self._timer() - t0) if self._timer else None
+
+    def take_plan(self, now_s: float, plan: Plan, step_s: float | None = None) -> Plan:
+        """Fly ``plan``, made elsewhere (gcs.planning) from this searcher's state at
+        ``now_s``, as :meth:`replan` would have; ``step_s``: its compute time."""
+        self.plan = plan
+        if self._timer and step_s is not None:
+            self.step_s.append(step_s)
         self.plan_t_s = now_s
-        return self.plan
+        return plan
 
     def setpoint(self, now_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity and acceleration to fly now."""

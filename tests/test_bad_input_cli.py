@@ -373,6 +373,14 @@ CASES = [
     C("rtl-step-too-big", "gcs", simulate(("[[vehicles]]", "[run]\nrtl_alt_step_m = 50\n\n"
                                            "[[vehicles]]")),
       "m.toml", "run.rtl_alt_step_m", "expected a number of metres from 0 to 20, got 50"),
+    C("planner-workers-negative", "gcs", simulate(("[[vehicles]]", "[run]\nplanner_workers = "
+                                                   "-1\n\n[[vehicles]]")),
+      "m.toml", "run.planner_workers", "expected a whole number of processes from 0 to 256, "
+      "got -1"),
+    C("planner-workers-text", "gcs", simulate(("[[vehicles]]", "[run]\nplanner_workers = "
+                                               "\"auto\"\n\n[[vehicles]]")),
+      "m.toml", "run.planner_workers", "expected a whole number of processes from 0 to 256, "
+      "got \"auto\""),
     C("drop-probability-above-1", "gcs",
       simulate(("[[vehicles]]", "[network]\ndrop_probability = 1.5\n\n[[vehicles]]")),
       "m.toml", "network.drop_probability", "expected a number from 0 to 1, got 1.5"),

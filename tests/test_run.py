@@ -125,10 +125,6 @@ def test_demo_finds_every_target_and_every_vehicle_lands_disarmed(demo):
     assert (out / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 21: the planners run in threads of the process that streams the setpoints; a "
-    "plan that holds the GIL stalls the stream (gaps over 0.5 s of mission time at 5x and "
-    "10x were measured in full-suite runs)"))
 def test_tlogs_show_setpoints_at_10_hz_or_more_in_every_second_of_the_search(demo):
     _, out, r, _ = demo
     for v in r["vehicle_runs"]:
@@ -143,6 +139,22 @@ def test_tlogs_show_setpoints_at_10_hz_or_more_in_every_second_of_the_search(dem
         counts = np.searchsorted(t, edges + 1.0) - np.searchsorted(t, edges)
         assert counts.min() >= 10, (v["id"], counts.min())
         assert np.diff(t).max() < 0.5  # and never a gap PX4 would call a lost stream
+
+
+def test_the_reports_setpoint_intervals_are_the_tlogs(demo):
+    """report.json's own accounting of the stream (gcs.deadlines) against the tlog."""
+    _, out, r, _ = demo
+    assert r["run"]["planner_workers"] == 2 and r["run"]["stream_verdict"] is None
+    for v in r["vehicle_runs"]:
+        s = v["setpoints"]
+        d = np.diff(setpoint_times(out / f"vehicle{v['id']}.tlog"))
+        assert s["n"] >= len(d) - 2  # a run per stream start (hold, search)
+        assert s["max_s"] == pytest.approx(d.max(), abs=2e-3)
+        assert s["p50_s"] == pytest.approx(np.percentile(d, 50), abs=2e-3)
+        assert s["p99_s"] == pytest.approx(np.percentile(d, 99), abs=5e-3)
+        assert s["gaps_over_0_5_s"] == int((d > 0.5).sum())
+        assert s["period_s"] == pytest.approx(1 / 15) and s["tolerance_s"] in (1.0, 3.0)
+        assert v["plan_latency"]["n"] == sum(v["plan_modes"].values()) > 0
 
 
 def test_full_stack_is_within_15_percent_of_gcs_simulate(demo):

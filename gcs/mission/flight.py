@@ -23,6 +23,8 @@ signing_key_file = "fleet.key"          # MAVLink 2 signing key of every vehicle
 provision_signing = false               # put the key on each vehicle with SETUP_SIGNING
                                         # before preflight (one vehicle per connection)
 snapshot_period_s = 10.0                # journal: belief snapshot every this much mission time
+planner_workers = 2                     # planner processes (default: one per vehicle, at
+                                        # most one per core); 0: threads, not isolated
 
 [[vehicles]]
 autopilot = "px4"                       # "px4" (default), "ardupilot" or "mavsdk"
@@ -60,7 +62,7 @@ DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)
 RUN_KEYS = ("search_alt_m", "rtl_alt_m", "rtl_alt_step_m", "relaunch_after_failsafe",
             "preflight_timeout_s", "arm_timeout_s", "setpoint_hz", "belief_epsilon",
             "end_action", "min_battery", "signing_key_file", "provision_signing",
-            "snapshot_period_s")
+            "snapshot_period_s", "planner_workers")
 #: keys of earlier versions, and what replaced them
 RETIRED_RUN_KEYS = {
     "camera_fov_deg": "the search altitude is run.search_alt_m and the detector's footprint "
@@ -97,6 +99,9 @@ class RunSpec:
     provision_signing: bool = False
     #: the journal's belief snapshots (gcs.resume): this often, in mission seconds
     snapshot_period_s: float = 10.0
+    #: planner worker processes (gcs.planning; None: one per vehicle, at most one per
+    #: core); 0 plans on threads of the ground's own process (no isolation)
+    planner_workers: int | None = None
 
     def rtl_alt_for(self, rank: int) -> float:
         """The return altitude of the fleet's ``rank``-th vehicle (0, 1, ... by id): each
@@ -152,6 +157,13 @@ def parse_run(path: Path, table: dict[str, Any]) -> RunSpec:
     for key, (expected, ok) in checks.items():
         if key in table:
             kw[key] = number_field(path, f"run.{key}", table[key], expected, ok)
+    if "planner_workers" in table:
+        v = table["planner_workers"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 256:
+            raise MissionFileError(path, "run.planner_workers",
+                                   f"expected a whole number of processes from 0 to 256, "
+                                   f"got {show(v)}")
+        kw["planner_workers"] = v
     for key in ("relaunch_after_failsafe", "provision_signing"):
         if key in table:
             v = table[key]

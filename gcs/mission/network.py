@@ -2,7 +2,8 @@
 
 ```toml
 [network]
-bus = "memory"               # "memory" (one process) or "zenoh"
+bus = "zenoh"                # the peer bus of gcs run / gcs agent (default); "memory":
+                             # one in-process bus (gcs simulate always has its own)
 seed = 0                     # the link emulator's seed (a non-negative integer)
 drop_probability = 0.2       # [0, 1], per message
 latency_s = 0.2              # >= 0
@@ -26,10 +27,12 @@ from = 1
 to = 2
 drop_probability = 1.0
 
-[zenoh]                      # used when network.bus = "zenoh"
-mode = "peer"                # "peer", "client" or "router"
-listen = ["tcp/127.0.0.1:7447"]
-connect = []
+[zenoh]                      # the Zenoh bus's endpoints (gcs.peers.live)
+mode = "peer"                # of the agents' sessions with only connect: "peer", "client"
+                             # or "router"
+listen = ["tcp/127.0.0.1:7447"]  # the mission's endpoint: a router session in gcs run
+                             # listens here, its agents are its clients
+connect = []                 # routers to join (with listen: the router joins them)
 key_prefix = "search"
 config_file = "zenoh.json5"  # optional, relative to the mission file; the flags above win
 ```
@@ -63,7 +66,7 @@ _ZENOH_KEYS = ("mode", "listen", "connect", "key_prefix", "config_file")
 
 @dataclass(frozen=True, kw_only=True)
 class NetworkSpec:
-    bus: str = "memory"
+    bus: str = "zenoh"
     model: NetworkModel = field(default_factory=NetworkModel)
     coverage_period_s: float = 1.0
     snapshot_period_s: float = 10.0
@@ -150,7 +153,7 @@ def parse_network(path: Path, table: Any, vehicle_ids: set[int]) -> NetworkSpec:
     if not isinstance(table, dict):
         raise MissionFileError(path, "network", f"expected a table [network], got {show(table)}")
     check_keys(path, "network", table, _NETWORK_KEYS, {})
-    bus = table.get("bus", "memory")
+    bus = table.get("bus", "zenoh")
     if bus not in BUSES:
         raise MissionFileError(path, "network.bus",
                                f"expected one of {', '.join(map(repr, BUSES))}, got {show(bus)}")

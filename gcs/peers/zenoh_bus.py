@@ -107,6 +107,17 @@ def open_session(conf: zenoh.Config, *, mode: str, listen, connect) -> zenoh.Ses
             "the credentials or certificates in zenoh.config_file") from None
 
 
+def open_hub(mission: str, spec, local: str) -> zenoh.Session:
+    """The mission's router session: listening on ``spec.listen`` (the mission's
+    endpoints) and on ``local`` (a loopback endpoint for this process's own agents),
+    joined to the routers in ``spec.connect``, configured by ``spec.config_file``."""
+    cfg = ZenohBusConfig(vehicle_id=0, mission=mission, key_prefix=spec.key_prefix,
+                         mode="router", listen=(*spec.listen, local), connect=spec.connect,
+                         config_file=spec.config_file)
+    return open_session(zenoh_config(cfg), mode="router", listen=spec.listen,
+                        connect=spec.connect)
+
+
 def close_session(session: zenoh.Session | None, entities) -> None:
     """Undeclare ``entities`` (subscribers, tokens, publishers; last declared first) and
     close ``session``. An open session with callback subscribers hangs interpreter exit,

@@ -105,6 +105,38 @@ class Belief:
         out, self._dirty = self._dirty, []
         return out
 
+    def take_patch(self) -> BeliefPatch:
+        """What changed since the last :meth:`take_dirty` or :meth:`take_patch`, with the
+        current values and observed flags of each changed rectangle (the rectangles'
+        bounding box when that is smaller than their sum), for a replica elsewhere."""
+        rects = self.take_dirty()
+        if rects:
+            i0, i1 = min(r[0] for r in rects), max(r[1] for r in rects)
+            j0, j1 = min(r[2] for r in rects), max(r[3] for r in rects)
+            if (i1 - i0) * (j1 - j0) <= sum((r[1] - r[0]) * (r[3] - r[2]) for r in rects):
+                rects = [(i0, i1, j0, j1)]
+        blocks = [(r, self.values[r[0]:r[1], r[2]:r[3]].copy(),
+                   self.observed[r[0]:r[1], r[2]:r[3]].copy()) for r in rects]
+        return BeliefPatch(blocks=blocks, removed=self._removed)
+
+    def apply_patch(self, patch: BeliefPatch) -> None:
+        """Make this replica equal to the belief :meth:`take_patch` was taken from (the
+        rectangles become dirty here, for this replica's caches)."""
+        for (i0, i1, j0, j1), values, observed in patch.blocks:
+            self.values[i0:i1, j0:j1] = values
+            self.observed[i0:i1, j0:j1] = observed
+            self._dirty.append((i0, i1, j0, j1))
+        self._removed = patch.removed
+
+
+@dataclass(frozen=True, kw_only=True)
+class BeliefPatch:
+    """Changed rectangles (i0, i1, j0, j1) with their values and observed flags, and the
+    belief's running total of mass removed (see :meth:`Belief.take_patch`)."""
+
+    blocks: list[tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]]
+    removed: float
+
 
 @dataclass(frozen=True, kw_only=True)
 class Detection:

@@ -8,15 +8,22 @@ fence, altitude, speed, accel, separation) and ``"link"`` statistics (messages i
 out, setpoints sent and their mean rate during the search in mission time, command sends
 and retries, camera duplicates and recovered detections, messages dropped for impossible
 values, malformed datagrams on its connection, and ``"signing"``: null, or the key id and
-the signing verdicts on its frames).
+the signing verdicts on its frames), and ``"setpoints"``: the intervals between the
+setpoints sent to it in mission time (p50, p99, max, gaps over 0.5 s) beside how long its
+autopilot flies on without one. ``run.stream_verdict`` is null, or the line saying the
+stream did not keep up (:func:`gcs.deadlines.verdict`).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import resource
+
+import numpy as np
 from dataclasses import asdict
 
+from gcs.deadlines import verdict
 from gcs.metrics import build_metrics, prior_rank_ideal
 from gcs.planner.belief import FoundTargets
 from gcs.safety import KINDS
@@ -120,6 +127,9 @@ def build_report(result) -> dict:
                            for d in rec.detections],
             "duplicates_dropped": rec.duplicates_dropped,
             "plan_modes": rec.plan_modes,
+            # mission time from asking for a plan to flying it
+            "plan_latency": _spread(rec.plan_latency_s),
+            "stale_plans": rec.stale_plans,
             # setpoints the safety envelope corrected or refused, per kind (gcs.safety)
             "safety": {k: rec.safety.get(k, 0) for k in KINDS},
             "coverage_merged": rec.coverage_merged,
@@ -131,6 +141,8 @@ def build_report(result) -> dict:
             "rtl_alt_m": a.cfg.rtl_alt_m,
             # the vehicle's own clock (time_boot_ms) per mission second (gcs.link.timecheck)
             "vehicle_clock_ratio": _clock_ratio(result, rec.vehicle_id),
+            # intervals between setpoints sent, mission time (gcs.deadlines)
+            "setpoints": setpoint_stats(m, a),
         })
     metrics["run"] = {"speedup": result.speedup, "wall_s": result.wall_s,
                       # this ground process's peak resident memory (Linux: kB -> MB)
@@ -140,9 +152,31 @@ def build_report(result) -> dict:
                       "search_start_tlog_s": result.search_start_tlog_s,
                       "sim_exit_codes": {str(k): v for k, v in result.sim_exit_codes.items()},
                       "tasks_left": result.tasks_left, "threads_left": result.threads_left,
-                      "resumed": resumed_at(result)}
+                      "resumed": resumed_at(result),
+                      "planner_workers": len(getattr(result, "planner_pids", [])),
+                      "stream_verdict": verdict(result.speedup, {
+                          r["id"]: (r["setpoints"], r["setpoints"]["tolerance_param"],
+                                    r["setpoints"]["tolerance_s"]) for r in runs})}
     metrics["vehicle_runs"] = runs
     return metrics
+
+
+def _spread(x: list[float]) -> dict:
+    if not x:
+        return {"n": 0, "p50_s": None, "max_s": None}
+    return {"n": len(x), "p50_s": float(np.median(x)), "max_s": float(max(x))}
+
+
+def setpoint_stats(m, agent) -> dict:
+    """The agent's setpoint intervals, with how long its autopilot flies on without one
+    (the adapter's parameter; under --sim the mission's sim_params value of it)."""
+    param, tol_s = agent.ap.setpoint_loss
+    for v in m.vehicles:
+        if v.id == agent.cfg.vehicle_id and param in (v.sim_params or {}):
+            tol_s = float(v.sim_params[param])
+    t0 = agent._t0 if agent._t0 is not None else 0.0
+    return {**agent.stream_stats.summary(t0), "tolerance_param": param,
+            "tolerance_s": tol_s if math.isfinite(tol_s) else None}
 
 
 def _clock_ratio(result, vid: int) -> float | None:
@@ -193,4 +227,6 @@ def summary_text(r: dict) -> str:
             "ARMED" if v["armed_at_end"] else "not landed")
         why = v["error"] or v["end_reason"] or ""
         lines.append(f"  vehicle {v['id']} ({v['autopilot']}): {v['phase']}, {state}; {why}")
+    if r["run"].get("stream_verdict"):
+        lines.append("warning: " + r["run"]["stream_verdict"])
     return "\n".join(lines)

@@ -14,13 +14,16 @@ def render_markdown(result, r: dict) -> str:
              f"speedup {result.speedup:g}; wall time {result.wall_s:.1f} s"
              + ("; **aborted by the operator**" if result.aborted else ""),
              signing_line(r),
+             *([f"- **{r['run']['stream_verdict']}**"] if r["run"].get("stream_verdict")
+               else []),
              *(f"- **resumed** from the journal at t = {x['t_s']:.1f} s (the ground service "
                "was restarted; detections before and after are both here)"
                if x["t_s"] is not None else "- **resumed** from the journal before the search"
                for x in r["run"].get("resumed", [])), "",
              "![map](map.png)", "", "## Vehicles", "",
-             "| id | autopilot | end | path (m) | finish (s) | found | setpoints | retries "
-             "| outcome |", "|---|---|---|---|---|---|---|---|---|"]
+             "| id | autopilot | end | path (m) | finish (s) | found | setpoints | "
+             "interval p99 / max (s) | retries | outcome |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     rows = {v["id"]: v for v in r["vehicles"]}
     for v in r["vehicle_runs"]:
         met = rows[v["id"]]
@@ -31,7 +34,8 @@ def render_markdown(result, r: dict) -> str:
             land = "**lost** (link gone; its failsafe has it)"
         lines.append(f"| {v['id']} | {v['autopilot']} | {land} | {met['path_length_m']:.1f} | "
                      f"{met['finish_time_s']:.1f} | {len(v['detections'])} | "
-                     f"{ln['setpoints_sent']} | {ln['command_retries']} | "
+                     f"{ln['setpoints_sent']} | {_intervals(v.get('setpoints'))} | "
+                     f"{ln['command_retries']} | "
                      f"{v['error'] or v['end_reason'] or ''} |")
     lines += ["", "## Detections", "", "| t (s) | vehicle | target | lat | lon |",
               "|---|---|---|---|---|"]
@@ -45,6 +49,15 @@ def render_markdown(result, r: dict) -> str:
               "`detections.geojson`, `paths.geojson` (WGS84), `vehicleN.tlog` (every MAVLink "
               "message sent and received).", ""]
     return "\n".join(lines)
+
+
+def _intervals(s: dict | None) -> str:
+    """Setpoint interval p99 / max in mission time, bold past the autopilot's tolerance."""
+    if not s or s.get("max_s") is None:
+        return "-"
+    text = f"{s['p99_s']:.2f} / {s['max_s']:.2f}"
+    tol = s.get("tolerance_s")
+    return f"**{text}**" if tol is not None and s["max_s"] > tol else text
 
 
 def signing_line(r: dict) -> str:

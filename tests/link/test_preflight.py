@@ -225,12 +225,12 @@ def test_px4_takeoff_goes_to_the_altitude_above_the_home_set_at_arming():
             loop = asyncio.get_running_loop()
             if command == M.MAV_CMD_COMPONENT_ARM_DISARM:  # PX4 Commander::arm sets home
                 conn.base_mode |= M.MAV_MODE_FLAG_SAFETY_ARMED
-                loop.call_later(0.01, conn.push, M.MAVLink_home_position_message(
+                loop.call_soon(conn.push, M.MAVLink_home_position_message(
                     LAT, LON, 490670, 0.0, 0.0, -0.67, [1, 0, 0, 0], 0, 0, 0))
             if command == M.MAV_CMD_NAV_TAKEOFF:
                 # climbs to 15.67 m above the origin: 15.0 above home
-                for z in (-5.0, -14.0, -15.2, -15.67):
-                    loop.call_later(0.02, conn.push, M.MAVLink_local_position_ned_message(
+                for z in (-5.0, -14.0, -15.2, -15.67):  # wall timers race the test's clock
+                    loop.call_soon(conn.push, M.MAVLink_local_position_ned_message(
                         2000, 0.0, 0.0, z, 0, 0, 0))
 
         conn.on_command = on_command

@@ -18,6 +18,7 @@ GUIDED = 4
 class ArduPilotAdapter(Autopilot):
     name = "ardupilot"
     mav_autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
+    setpoint_loss = ("GUID_TIMEOUT", 3.0)  # ArduCopter/mode_guided.cpp, get_timeout_ms
 
     async def set_guided(self) -> None:
         link = self.link

@@ -73,6 +73,9 @@ class Autopilot:
     name = "base"
     #: the HEARTBEAT.autopilot this adapter flies (None: any)
     mav_autopilot: int | None = None
+    #: the parameter bounding how long the autopilot flies on without a new setpoint,
+    #: and its default in s (gcs.deadlines)
+    setpoint_loss: tuple[str, float] = ("none", float("inf"))
 
     def __init__(self, link: VehicleLink, *, min_battery: float = 0.3,
                  timeout_s: float = 30.0, ready_timeout_s: float = 180.0,

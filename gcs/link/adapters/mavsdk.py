@@ -68,6 +68,7 @@ def adapter_error(action: str, e: Exception) -> AdapterError:
 class MavsdkAdapter(Autopilot):
     name = "mavsdk"
     mav_autopilot = M.MAV_AUTOPILOT_PX4
+    setpoint_loss = ("COM_OF_LOSS_T", 1.0)  # commander/.../offboardCheck.cpp
 
     def __init__(self, link: VehicleLink, *, discovery_timeout_s: float = 20.0,
                  **kw: float) -> None:

@@ -37,6 +37,7 @@ def px4_mode_name(custom_mode: int) -> str:
 class Px4Adapter(Autopilot):
     name = "px4"
     mav_autopilot = M.MAV_AUTOPILOT_PX4
+    setpoint_loss = ("COM_OF_LOSS_T", 1.0)  # commander/.../offboardCheck.cpp
 
     async def set_hold(self) -> None:
         link = self.link
