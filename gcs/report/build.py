@@ -19,9 +19,9 @@ from __future__ import annotations
 import json
 import math
 import resource
+from dataclasses import asdict
 
 import numpy as np
-from dataclasses import asdict
 
 from gcs.deadlines import verdict
 from gcs.metrics import build_metrics, prior_rank_ideal
