@@ -96,6 +96,19 @@ def test_full_stack_benchmark_runs(tmp_path):
 
 
 @pytest.mark.integration
+def test_full_stack_terrain_benchmark_runs(tmp_path):
+    from benchmarks import full_stack_terrain
+
+    out = tmp_path / "r.md"
+    assert full_stack_terrain.main(["--speedups", "10", "--runs", "1", "--side-m", "40",
+                                    "--targets", "2", "--budget-s", "300",
+                                    "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.count("| 10 | 301 | ") == 4  # three vehicles' streams and the run's summary
+    assert "2/2" in text
+
+
+@pytest.mark.integration
 def test_scale_benchmark_runs(tmp_path):
     from benchmarks import scale
 
