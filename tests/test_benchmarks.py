@@ -109,6 +109,19 @@ def test_full_stack_terrain_benchmark_runs(tmp_path):
 
 
 @pytest.mark.integration
+def test_demo_bus_benchmark_runs(tmp_path):
+    from benchmarks import demo_bus
+
+    (tmp_path / "tiny.toml").write_text(_TINY_MISSION)
+    out = tmp_path / "r.md"
+    assert demo_bus.main(["--mission", str(tmp_path / "tiny.toml"), "--runs", "1",
+                          "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "| zenoh | 1 | " in text and "| memory | 1 | " in text
+    assert "Zenoh / memory" in text
+
+
+@pytest.mark.integration
 def test_scale_benchmark_runs(tmp_path):
     from benchmarks import scale
 
