@@ -512,7 +512,7 @@ class Agent:
             return plan, t_ask
         if np.hypot(*(traj.sample(t_ask)[0] - own[:2])) <= 0.5 * near:
             return replace(plan, trajectory=replace(traj, t0_s=traj.t0_s + t - t_ask)), t
-        self._hold = Setpoint.hold([own[0], own[1], self.cfg.search_alt_m])
+        self._hold_here()
         return None, t
 
     def _end_reason(self, t: float, abort: asyncio.Event) -> str | None:

@@ -74,22 +74,25 @@ class StreamStats:
                 "gaps_over_0_5_s": int((x > GAP_S).sum())}
 
 
-def verdict(speedup: float, streams: dict[int, tuple[dict, str, float]]) -> str | None:
+def verdict(speedup: float, streams: dict[int, dict]) -> str | None:
     """One line when some vehicle's stream slipped past what its autopilot tolerates.
 
-    ``streams``: {vehicle id: (its :meth:`StreamStats.summary`, the tolerating parameter's
-    name, its value in s)}. The largest speed-up that would have held scales the
-    measured worst gap (wall time = mission time / speed-up) to the tolerance."""
+    ``streams``: {vehicle id: its :meth:`StreamStats.summary` with ``tolerance_param``
+    and ``tolerance_s`` (None: no limit)}. The largest speed-up that would have held
+    scales the measured worst gap (wall time = mission time / speed-up) to the
+    tolerance."""
     worst = None
-    for vid, (s, param, tol_s) in streams.items():
-        if s["max_s"] is None or s["max_s"] <= tol_s:
+    for vid, s in streams.items():
+        tol_s = s["tolerance_s"]
+        if s["max_s"] is None or tol_s is None or s["max_s"] <= tol_s:
             continue
         ratio = s["max_s"] / tol_s
         if worst is None or ratio > worst[0]:
-            worst = (ratio, vid, s, param, tol_s)
+            worst = (ratio, vid, s)
     if worst is None:
         return None
-    ratio, vid, s, param, tol_s = worst
+    ratio, vid, s = worst
+    param, tol_s = s["tolerance_param"], s["tolerance_s"]
     held = math.floor(10.0 * speedup / ratio) / 10.0
     return (f"the setpoint stream did not keep up at speed-up {speedup:g}: vehicle {vid}'s "
             f"gaps reached {s['max_s']:.2f} s of mission time (p99 {s['p99_s']:.2f} s), "

@@ -26,12 +26,13 @@ import asyncio
 import contextlib
 import multiprocessing
 import os
+import select
 import signal
 import threading
-import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
+from gcs.clock import perf_timer
 from gcs.planner.base import Plan, VehicleState
 from gcs.searcher import Searcher
 
@@ -56,9 +57,6 @@ class ThreadPlanning:
                    state: VehicleState) -> tuple[Plan, float | None]:
         """A plan from the state at ``now_s`` and its compute time (not yet flown)."""
         return await asyncio.to_thread(searcher.compute, now_s, state)
-
-    def close(self) -> None:
-        pass
 
 
 class _Worker:
@@ -101,9 +99,6 @@ class RemotePlanning:
         except BrokenProcessPool:
             raise PlannerWorkerDied(f"the planner worker (pid {self._worker.pid}) "
                                     "ended") from None
-
-    def close(self) -> None:
-        pass
 
 
 class PlannerPool:
@@ -163,17 +158,17 @@ def _worker_init(nice: int, ground_pid: int) -> None:
 
 def _outlive_not(ground_pid: int) -> None:
     """End this worker, and the fork server it came from, once the ground process is
-    gone (killed with SIGKILL, it could not end them itself)."""
-    while True:
-        time.sleep(1.0)
-        try:
-            os.kill(ground_pid, 0)
-        except ProcessLookupError:
-            with contextlib.suppress(OSError):
-                os.kill(os.getppid(), signal.SIGTERM)
-            os._exit(0)
-        except OSError:
-            pass
+    gone (killed with SIGKILL, it could not end them itself): waits on a pidfd of the
+    ground (Linux), which becomes readable when that process exits."""
+    try:
+        select.select([os.pidfd_open(ground_pid)], [], [])
+    except ProcessLookupError:  # already gone
+        pass
+    except (AttributeError, OSError):  # no pidfd on this system: no watch
+        return
+    with contextlib.suppress(OSError):
+        os.kill(os.getppid(), signal.SIGTERM)
+    os._exit(0)
 
 
 def _worker_step(key: int, install, patch, now_s: float, state: VehicleState, peers):
@@ -182,6 +177,6 @@ def _worker_step(key: int, install, patch, now_s: float, state: VehicleState, pe
     planner, belief = _SLOTS[key]
     if patch is not None:
         belief.apply_patch(patch)
-    t0 = time.perf_counter()
+    t0 = perf_timer()
     plan = planner.step(now_s, state, peers, belief)
-    return plan, time.perf_counter() - t0
+    return plan, perf_timer() - t0

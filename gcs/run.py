@@ -431,7 +431,7 @@ class MissionRunner:
 
                 await with_deadline(self.clock, ready, self.clock.now() + READY_TIMEOUT_S)
             if self.pool is not None:
-                result.planner_pids = await self.pool.started()
+                await self.pool.started()
             t0 = self.clock.now()
             if self.resume is not None and self.resume.t0_clock_s is not None:
                 t0 = self.resume.t0_clock_s  # the search goes on: mission time continues

@@ -117,11 +117,12 @@ def test_stream_stats_count_gaps_and_a_pause_closes_an_overdue_one():
 
 
 def test_the_verdict_names_the_worst_vehicle_and_the_speedup_that_would_have_held():
-    ok = {"max_s": 0.4, "p99_s": 0.12}
+    px4 = {"tolerance_param": "COM_OF_LOSS_T", "tolerance_s": 1.0}
+    ok = {"max_s": 0.4, "p99_s": 0.12, **px4}
     late = {"max_s": 2.5, "p99_s": 0.3}
-    assert verdict(20, {1: (ok, "COM_OF_LOSS_T", 1.0)}) is None
-    line = verdict(20, {1: (ok, "COM_OF_LOSS_T", 1.0), 2: (late, "COM_OF_LOSS_T", 1.0),
-                        3: (late, "GUID_TIMEOUT", 3.0)})
+    assert verdict(20, {1: ok}) is None
+    line = verdict(20, {1: ok, 2: {**late, **px4},
+                        3: {**late, "tolerance_param": "GUID_TIMEOUT", "tolerance_s": 3.0}})
     assert "\n" not in line
     assert "vehicle 2's gaps reached 2.50 s" in line and "p99 0.30 s" in line
     assert "COM_OF_LOSS_T" in line and "up to speed-up 8" in line  # 20 x 1.0 / 2.5

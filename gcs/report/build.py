@@ -154,9 +154,8 @@ def build_report(result) -> dict:
                       "tasks_left": result.tasks_left, "threads_left": result.threads_left,
                       "resumed": resumed_at(result),
                       "planner_workers": len(getattr(result, "planner_pids", [])),
-                      "stream_verdict": verdict(result.speedup, {
-                          r["id"]: (r["setpoints"], r["setpoints"]["tolerance_param"],
-                                    r["setpoints"]["tolerance_s"]) for r in runs})}
+                      "stream_verdict": verdict(result.speedup,
+                                                {r["id"]: r["setpoints"] for r in runs})}
     metrics["vehicle_runs"] = runs
     return metrics
 
