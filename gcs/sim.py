@@ -108,7 +108,7 @@ def simulate(
 
     With ``network`` the peer messages (states, and coverage/detection summaries merged
     as a CRDT) go through the seeded link emulator in simulated time; without it every
-    state arrives on the next tick, exactly as before. ``safety`` (None: off) gives the
+    state arrives on the next tick. ``safety`` (None: off) gives the
     envelope's settings; each vehicle's counts are in ``metrics["vehicles"][k]["safety"]``.
 
     ``truth`` (how the targets were drawn; evaluation only, the planners never see it)

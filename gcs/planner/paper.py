@@ -258,7 +258,7 @@ class LookaheadPlanner:
         differ, and a lane abandoned half-swept when it changed hands was left as a
         remnant that one of them later flew back for (the three-UAV tail, README "How the
         search works", step 5). A segment laid over the whole map (alone, or its band
-        done) is dropped as before: it may cross every band.
+        done) is dropped too: it may cross every band.
 
         Nor is a segment still to be entered whose entry a peer has got nearer to
         (:func:`gcs.planner.endgame.peer_nearer`): two vehicles held on one point by
