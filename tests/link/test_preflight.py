@@ -19,7 +19,7 @@ from gcs.link.adapters import PreflightError, make_adapter
 from gcs.link.codec import Codec, M, decode_datagram
 from gcs.link.connection import MavConnection
 from gcs.link.streams import REQUESTED_HZ
-from gcs.link.vehicle import VehicleLink
+from gcs.link.vehicle import LinkTimeout, VehicleLink
 
 LAT, LON = 473977420, 85455940
 
@@ -211,10 +211,27 @@ def test_arming_that_never_passes_ends_in_one_line_after_the_timeout():
                     "TEMPORARILY_REJECTED") and refusals >= 3
 
 
+def arm_and_set_home(conn, home_alt_mm: int, home_z: float):
+    """PX4 Commander::arm: armed, and home set again where the vehicle stands."""
+    conn.base_mode |= M.MAV_MODE_FLAG_SAFETY_ARMED
+    asyncio.get_running_loop().call_soon(conn.push, M.MAVLink_home_position_message(
+        LAT, LON, home_alt_mm, 0.0, 0.0, home_z, [1, 0, 0, 0], 0, 0, 0))
+
+
+def climb(conn, points):
+    """Local z and AMSL altitude (mm) pushed in order, as the vehicle climbs."""
+    loop = asyncio.get_running_loop()
+    for z, alt_mm in points:
+        loop.call_soon(conn.push, M.MAVLink_local_position_ned_message(2000, 0.0, 0.0, z,
+                                                                        0, 0, 0))
+        loop.call_soon(conn.push, M.MAVLink_global_position_int_message(
+            2000, LAT, LON, alt_mm, 0, 0, 0, 0, 0))
+
+
 def test_px4_takeoff_goes_to_the_altitude_above_the_home_set_at_arming():
     """Home is set again at arming, and it is not the EKF origin: the takeoff target is
-    home's AMSL altitude plus the search altitude, and "reached" is judged from home's
-    place in the local frame (home_z - z), not from -z."""
+    home's AMSL altitude plus the search altitude; the climb is over when the AMSL
+    altitude is within NAV_MC_ALT_RAD of it (navigator takeoff.cpp)."""
     async def body(conn, link, ap, clock):
         conn.custom_mode = 3 << 16  # in Position mode, which PX4 will not arm without RC
         conn.heartbeat()
@@ -222,23 +239,84 @@ def test_px4_takeoff_goes_to_the_altitude_above_the_home_set_at_arming():
         await ap.preflight()
 
         def on_command(command, p):
-            loop = asyncio.get_running_loop()
-            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:  # PX4 Commander::arm sets home
-                conn.base_mode |= M.MAV_MODE_FLAG_SAFETY_ARMED
-                loop.call_soon(conn.push, M.MAVLink_home_position_message(
-                    LAT, LON, 490670, 0.0, 0.0, -0.67, [1, 0, 0, 0], 0, 0, 0))
+            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+                arm_and_set_home(conn, 490670, -0.67)
             if command == M.MAV_CMD_NAV_TAKEOFF:
                 # climbs to 15.67 m above the origin: 15.0 above home
-                for z in (-5.0, -14.0, -15.2, -15.67):  # wall timers race the test's clock
-                    loop.call_soon(conn.push, M.MAVLink_local_position_ned_message(
-                        2000, 0.0, 0.0, z, 0, 0, 0))
+                climb(conn, [(-5.0, 495000), (-14.0, 504000), (-15.2, 505200),
+                             (-15.67, 505670)])
 
         conn.on_command = on_command
         await ap.takeoff(15.0)
         (tk,) = conn.sent(M.MAV_CMD_NAV_TAKEOFF)
         assert tk[6] == pytest.approx(490.67 + 15.0)
-        assert link.state.alt_above_home_m == pytest.approx(15.0, abs=1e-6)
+        assert link.state.alt_amsl_m >= 505.67 - 0.8
+        assert link.state.alt_above_home_m > 14.0
         (mode,) = conn.sent(M.MAV_CMD_DO_SET_MODE)
         assert mode[1:3] == (4.0, 3.0)  # Hold (AUTO.LOITER) first: armable without RC
 
     fly(body)
+
+
+def test_px4_takeoff_is_over_when_px4_says_so_though_home_moves_in_flight():
+    """On PX4 SIH, HOME_POSITION's altitude and local z move by a metre in flight while
+    the vehicle holds the AMSL altitude it was sent to: judged by home_z - z the climb
+    would never end. PX4 ends it itself, AUTO.TAKEOFF to AUTO.LOITER, and so does the
+    ground, with the AMSL altitude still short of the target's acceptance radius."""
+    async def body(conn, link, ap, clock):
+        conn.heartbeat()
+        conn.position(home_z=0.0, home_alt_mm=488000)
+        await ap.preflight()
+
+        def on_command(command, p):
+            loop = asyncio.get_running_loop()
+            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+                arm_and_set_home(conn, 488000, 0.0)
+            if command == M.MAV_CMD_NAV_TAKEOFF:
+                loop.create_task(px4_climbs())
+
+        async def px4_climbs():
+            conn.custom_mode = 4 << 16 | 2 << 24
+            conn.heartbeat()
+            await clock.sleep_until(clock.now() + 1.0)
+            # home's altitude goes down 1.2 m in flight; the vehicle hovers 9.0 m above
+            # the origin, 1.0 m short of the target in AMSL
+            conn.push(M.MAVLink_home_position_message(LAT, LON, 486800, 0.0, 0.0, 1.2,
+                                                      [1, 0, 0, 0], 0, 0, 0))
+            climb(conn, [(-4.0, 492000), (-9.0, 497000)])
+            await clock.sleep_until(clock.now() + 1.0)
+            conn.custom_mode = 4 << 16 | 3 << 24
+            conn.heartbeat()
+
+        conn.on_command = on_command
+        await ap.takeoff(10.0)
+        assert link.state.alt_amsl_m == pytest.approx(497.0)
+        assert (link.state.custom_mode >> 24) & 0xFF == 3
+
+    fly(body)
+
+
+def test_px4_takeoff_short_of_the_target_and_still_taking_off_times_out():
+    """A vehicle that stays in AUTO.TAKEOFF below the acceptance radius is not taken to be
+    up: the wait ends in a one-line timeout naming the climb."""
+    async def body(conn, link, ap, clock):
+        conn.heartbeat()
+        conn.position(home_z=0.0, home_alt_mm=488000)
+        await ap.preflight()
+
+        def on_command(command, p):
+            loop = asyncio.get_running_loop()
+            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+                arm_and_set_home(conn, 488000, 0.0)
+            if command == M.MAV_CMD_NAV_TAKEOFF:
+                conn.custom_mode = 4 << 16 | 2 << 24
+                loop.call_soon(conn.heartbeat)
+                climb(conn, [(-4.0, 492000), (-9.0, 497100)])  # 0.9 m short
+
+        conn.on_command = on_command
+        with pytest.raises(LinkTimeout) as info:
+            await ap.takeoff(10.0)
+        return str(info.value)
+
+    text = fly(body)
+    assert "climb to 10.0 m above home: not within 30 s" in text

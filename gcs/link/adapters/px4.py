@@ -2,6 +2,14 @@
 altitude (PX4/PX4-Autopilot src/modules/navigator/navigator_main.cpp: param7 is AMSL),
 then OFFBOARD once setpoints have streamed for more than one second.
 
+The takeoff is over when PX4 says so: its navigator ends AUTO.TAKEOFF once the global
+altitude is within NAV_MC_ALT_RAD of the takeoff altitude and hands over to AUTO.LOITER
+(src/modules/navigator/takeoff.cpp Takeoff::on_active, mode_completed). The ground takes
+either sign: the switch to AUTO.LOITER after AUTO.TAKEOFF, or GLOBAL_POSITION_INT's AMSL
+altitude within NAV_MC_ALT_RAD of the target. It does not judge by HOME_POSITION's local
+z: in PX4 SIH SITL flights (build 02e73e3b) HOME_POSITION's z and altitude move by up to
+2 m in flight, their sum staying put, while the AMSL target PX4 flies to does not move.
+
 Hold first: without RC, Position mode is not armable (commander
 HealthAndArmingChecks/checks/modeCheck.cpp) and PX4 answers the arm with
 TEMPORARILY_REJECTED. The takeoff altitude is taken from the home PX4 sets at arming
@@ -24,7 +32,9 @@ MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "O
               7: "STABILIZED"}
 AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
-SUB_LOITER = 3
+SUB_TAKEOFF, SUB_LOITER = 2, 3
+#: navigator_params.c NAV_MC_ALT_RAD default: the multicopter altitude acceptance radius
+NAV_MC_ALT_RAD_M = 0.8
 STREAM_BEFORE_OFFBOARD_S = 1.2
 
 
@@ -51,10 +61,22 @@ class Px4Adapter(Autopilot):
         await self.set_hold()
         armed_at = await self.arm_when_ready()
         await self.home_after_arming(armed_at)
+        target_amsl_m = self.home_amsl_m() + alt_m
         await link.command(M.MAV_CMD_NAV_TAKEOFF,
-                           (-1, 0, 0, float("nan"), float("nan"), float("nan"),
-                            self.home_amsl_m() + alt_m))
-        await self.wait_altitude(alt_m, max(self.timeout_s, 20.0 + alt_m))
+                           (-1, 0, 0, float("nan"), float("nan"), float("nan"), target_amsl_m))
+        was_taking_off = False
+
+        def taken_off(s: VehicleTelemetry) -> bool:
+            nonlocal was_taking_off
+            main, sub = (s.custom_mode >> 16) & 0xFF, (s.custom_mode >> 24) & 0xFF
+            if s.armed and main == MAIN_AUTO and sub == SUB_TAKEOFF:
+                was_taking_off = True
+            elif was_taking_off and s.armed and main == MAIN_AUTO and sub == SUB_LOITER:
+                return True
+            return s.alt_amsl_m is not None and s.alt_amsl_m >= target_amsl_m - NAV_MC_ALT_RAD_M
+
+        await link.wait_for(f"climb to {alt_m:.1f} m above home", taken_off,
+                            max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         link = self.link
