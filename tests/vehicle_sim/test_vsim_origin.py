@@ -50,9 +50,26 @@ def fly_10_m_above_home(c, profile: str):
     if mode is not None:
         assert c.command(M.MAV_CMD_DO_SET_MODE, *mode).result == 0
     stream_for(c, 4.0 / SPEEDUP, 5 * SPEEDUP, lambda: send_position(c, *target))
-    gpi = wait_for(c, lambda p: abs(p.relative_alt - 10_000) < 200, "10 m above home", 6.0,
-                   "GLOBAL_POSITION_INT")
+    gpi = recv_streaming(c, "GLOBAL_POSITION_INT", lambda p: abs(p.relative_alt - 10_000) < 200,
+                         lambda: send_position(c, *target))
     return home, target, gpi
+
+
+def recv_streaming(c, mtype: str, cond, send, timeout_s: float = 6.0):
+    """The first new ``mtype`` for which ``cond`` holds, with ``send()`` called every 40 ms
+    (wall) meanwhile: the setpoint stream goes on while the test reads, so the vehicle
+    never takes the setpoint-loss failsafe between the stream and the reading."""
+    from vehicle_sim.clock import wall_seconds
+
+    end, fresh = wall_seconds() + timeout_s, True
+    while True:
+        send()
+        try:
+            return c.recv(mtype, 0.04, cond=cond, fresh=fresh)
+        except AssertionError:
+            if wall_seconds() > end:
+                raise
+        fresh = False
 
 
 @pytest.mark.parametrize("profile", ["px4", "ardupilot"])
@@ -73,13 +90,14 @@ def test_local_frame_is_the_ekf_origin_and_home_position_carries_home_in_it(star
     assert (home.x, home.y, home.z) == pytest.approx((-5.0, 3.0, 4.0), abs=0.01)
     assert home.altitude == pytest.approx(488_000, abs=1)
     # the vehicle is 10 m above home: LOCAL_POSITION_NED z is home.z - 10 = -6 ...
-    lp = c.recv("LOCAL_POSITION_NED", fresh=True)
+    hold = lambda: send_position(c, *target)  # noqa: E731
+    lp = recv_streaming(c, "LOCAL_POSITION_NED", None, hold)
     assert (lp.x, lp.y, lp.z) == pytest.approx(target, abs=0.2)
     # ... GLOBAL_POSITION_INT says 498 m AMSL, 10 m above home, right above it ...
     assert gpi.alt == pytest.approx(498_000, abs=200)
     assert (gpi.lat, gpi.lon) == pytest.approx((home.latitude, home.longitude), abs=20)
     # ... the target it reports is the one sent, in the origin's frame
-    pt = c.recv("POSITION_TARGET_LOCAL_NED", fresh=True)
+    pt = recv_streaming(c, "POSITION_TARGET_LOCAL_NED", None, hold)
     assert (pt.x, pt.y, pt.z) == pytest.approx(target, abs=0.01)
     assert sim.running.vehicles[0].state().alt_m == pytest.approx(10.0, abs=0.2)
 
