@@ -9,11 +9,15 @@ Keys (``P`` = ``<key_prefix>/<mission>``; payloads in gcs.peers.codec, version 1
   closed, or its transport lease ran out after a crash) the vehicle is reported by
   :meth:`ZenohPeerBus.vanished`, and the agent drops it from the partition.
 
-Every sample received is decoded (malformed: dropped and counted in ``stats``), checked
-against the id in its key, then handed to the seeded emulator for the link
-``sender -> this vehicle``: it is dropped, or held until its emulated arrival time on the
-injected clock. :meth:`drain` returns what has arrived. The data itself always travels
-through the real Zenoh sessions.
+Samples wait in Zenoh's own ring buffers (one per topic, ``RING_CAPACITY`` samples; the
+oldest go first when a consumer falls that far behind, and the CRDT's snapshots repair a
+lost coverage delta). No Python runs on Zenoh's threads for them: :meth:`pump`, called by
+:meth:`drain` on the consumer's thread, takes them out. Each is decoded (malformed:
+dropped and counted in ``stats``), checked against the id in its key, then handed to the
+seeded emulator for the link ``sender -> this vehicle``: it is dropped, or held until its
+emulated arrival time on the injected clock. :meth:`drain` returns what has arrived. The
+data itself always travels through the real Zenoh sessions. A session's own samples are
+not delivered to it (``allowed_origin`` REMOTE).
 
 Sessions must be closed (:meth:`close`, or use the bus as a context manager): an open
 session with callback subscribers keeps the interpreter from exiting.
@@ -37,6 +41,8 @@ from gcs.peers.memory import PeerBusError
 from gcs.searcher import PeerState
 
 TOPICS = ("state", "found", "coverage")
+#: samples Zenoh holds per topic for :meth:`ZenohPeerBus.pump`
+RING_CAPACITY = 4096
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -146,6 +152,7 @@ class ZenohPeerBus:
         self._session: zenoh.Session | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._entities: list = []
+        self._subscribers: list[zenoh.Subscriber] = []
 
     # ----- life cycle ------------------------------------------------------------
     def open(self) -> ZenohPeerBus:
@@ -156,8 +163,11 @@ class ZenohPeerBus:
         try:
             base, me = cfg.base_key, cfg.vehicle_id
             self._publishers = {t: s.declare_publisher(f"{base}/{me}/{t}") for t in TOPICS}
-            for t in TOPICS:
-                self._entities.append(s.declare_subscriber(f"{base}/*/{t}", self._on_sample))
+            self._subscribers = [
+                s.declare_subscriber(f"{base}/*/{t}", zenoh.handlers.RingChannel(RING_CAPACITY),
+                                     allowed_origin=zenoh.Locality.REMOTE)
+                for t in TOPICS]
+            self._entities.extend(self._subscribers)
             live = s.liveliness()
             self._entities.append(live.declare_subscriber(f"{base}/*/alive", self._on_alive,
                                                           history=True))
@@ -171,7 +181,7 @@ class ZenohPeerBus:
         """Undeclare everything and close the session (idempotent)."""
         session, self._session = self._session, None
         entities = [*self._publishers.values(), *self._entities]
-        self._entities, self._publishers = [], {}
+        self._entities, self._publishers, self._subscribers = [], {}, []
         close_session(session, entities)
 
     def __enter__(self) -> ZenohPeerBus:
@@ -192,8 +202,18 @@ class ZenohPeerBus:
         self.stats.published += 1
         self.stats.published_bytes += len(data)
 
+    def pump(self) -> int:
+        """Take every sample Zenoh holds into the emulator; returns how many there were."""
+        n = 0
+        for sub in self._subscribers:
+            while (sample := sub.try_recv()) is not None:
+                self._on_sample(sample)
+                n += 1
+        return n
+
     def drain(self, vehicle_id: int | None = None) -> list[Message]:
         """The messages from the others that have arrived by now (emulated arrival time)."""
+        self.pump()
         with self._lock:
             return self._inbox.pop_due(self.clock.now())
 
@@ -208,7 +228,7 @@ class ZenohPeerBus:
             out, self._vanished = self._vanished, []
         return out
 
-    # ----- callbacks (on Zenoh's threads) ----------------------------------------
+    # ----- samples (pump) and liveliness (a callback on Zenoh's threads) --------------
     def _key_id(self, key: str) -> int | None:
         parts = key.split("/")
         try:

@@ -170,7 +170,7 @@ def test_in_process_bus_drains_on_the_injected_clock():
         for k in range(200):
             bus_a.publish(PeerState(id=1, t_s=0.0, seq=k + 1, p_xy_m=np.zeros(2),
                                     v_xy_mps=np.zeros(2)))
-            if bus_b.stats.received:
+            if bus_b.pump() or bus_b.stats.received:
                 break
             subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
         assert bus_b.stats.received > 0
@@ -201,7 +201,7 @@ def test_a_zenoh_json5_config_file_passes_through(tmp_path):
         for k in range(200):
             bus_a.publish(PeerState(id=1, t_s=0.0, seq=k + 1, p_xy_m=np.zeros(2),
                                     v_xy_mps=np.zeros(2)))
-            if bus_b.stats.received:
+            if bus_b.pump() or bus_b.stats.received:
                 break
             subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
         assert bus_b.stats.received > 0
@@ -240,7 +240,7 @@ def test_a_large_coverage_summary_crosses_over_the_network_not_shared_memory():
         for k in range(200):
             bus_a.publish(CoverageSummary(vehicle=1, seq=k + 1, t_s=0.0, snapshot=True,
                                           cells=cells, values=values))
-            if bus_b.stats.received:
+            if bus_b.pump() or bus_b.stats.received:
                 break
             subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
         assert bus_b.stats.received > 0 and bus_a.stats.published_bytes > 3072 * (k + 1)

@@ -37,6 +37,7 @@ def _hears(sender: ZenohPeerBus, receiver: ZenohPeerBus, vid: int) -> bool:
     before = receiver.stats.received
     for k in range(200):
         sender.publish(_state(vid, k + 1))
+        receiver.pump()
         if receiver.stats.received > before:
             return True
         subprocess.run([sys.executable, "-c", "pass"], check=True)  # let Zenoh work
