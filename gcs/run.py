@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import os
 import signal
 import subprocess
@@ -421,6 +422,10 @@ class MissionRunner:
 
     async def _fly(self, result: RunResult) -> None:
         agents = result.agents
+        # what is built by now (modules, the scene, links, agents) stays out of every later
+        # garbage collection: a full collection then walks only what the flight allocates,
+        # a pause of milliseconds, not of the tens of ms that stall the setpoint streams
+        gc.freeze()
         self._tasks = [asyncio.ensure_future(a.run(self.start, self.abort)) for a in agents]
         watch = asyncio.ensure_future(self._watch(result))
         journal = asyncio.ensure_future(self.recorder.loop())
@@ -442,6 +447,7 @@ class MissionRunner:
             result.search_start_clock_s = t0
             for a in agents:
                 a.start_time(t0)
+            gc.freeze()  # and what preflight and takeoff built
             self.start.set()
             await asyncio.gather(*self._tasks, return_exceptions=True)
         finally:

@@ -16,6 +16,13 @@ both firmwares apply to the link the command came in on (ArduPilot GCS_Common.cp
 ``MavlinkReceiver::set_message_interval``). Intervals are vehicle time: under SITL's
 speed-up that is mission time too. A refused request is reported, not fatal: the
 preflight waits that follow say what is still missing.
+
+The messages in :data:`UNREAD` are switched off the same way (interval -1, "stop
+sending" in both handlers): PX4 streams them unasked (half of what its Normal link
+sends: ATTITUDE alone is 15 Hz) and the ground reads none of them, so they would cost
+radio bandwidth and the ground's decoding for nothing. A vehicle that will not stop
+one is noted in ``link.streams_off`` and otherwise ignored; the autopilot's own log
+keeps its attitude.
 """
 
 from __future__ import annotations
@@ -41,6 +48,21 @@ REQUESTED_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.2,
 }
 
+#: streamed unasked by PX4's Normal link (mavlink_main.cpp configure_streams_to_default)
+#: and never read by the ground: switched off
+UNREAD: tuple[int, ...] = (
+    M.MAVLINK_MSG_ID_ATTITUDE,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT,
+    M.MAVLINK_MSG_ID_VFR_HUD,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_GLOBAL_INT,
+    M.MAVLINK_MSG_ID_ALTITUDE,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS,
+)
+#: SET_MESSAGE_INTERVAL's "stop sending"
+STOP_US = -1.0
+
 
 def message_name(msg_id: int) -> str:
     cls = M.mavlink_map.get(msg_id)
@@ -65,4 +87,14 @@ async def request_streams(link: VehicleLink,
         if out[name] != "ACCEPTED":
             log.warning("vehicle %d: %s at %g Hz: %s", link.sysid, name, hz, out[name])
     link.stream_results.update(out)
+    for msg_id in UNREAD:
+        name = message_name(msg_id)
+        try:
+            await link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, STOP_US),
+                               timeout_s=1.0, attempts=2)
+            link.streams_off[name] = "ACCEPTED"
+        except CommandRejected as e:
+            link.streams_off[name] = RESULT_NAMES.get(e.result, str(e.result))
+        except CommandTimeout:
+            link.streams_off[name] = "NO_ANSWER"
     return out

@@ -79,6 +79,8 @@ class VehicleLink:
         self.components: dict[int, tuple[int, int]] = {}
         #: stream requests and their results (gcs.link.streams)
         self.stream_results: dict[str, str] = {}
+        #: UNREAD message name -> the answer to switching it off (gcs.link.streams)
+        self.streams_off: dict[str, str] = {}
         self.frame_hooks: list[Callable[[bytes], None]] = []
         self._changed = asyncio.Event()
         conn.register(sysid, self.handle)

@@ -63,7 +63,8 @@ def link_stats(agent, link, conn) -> dict:
         "acks_unmatched": cmd.acks_unmatched,
         "detector": asdict(link.detector), "components": {
             str(c): _component(t) for c, (t, _) in sorted(link.components.items())},
-        "stream_requests": dict(link.stream_results), "rx_rejected": st.rx_rejected,
+        "stream_requests": dict(link.stream_results),
+        "streams_off": dict(link.streams_off), "rx_rejected": st.rx_rejected,
         "rx_components": st.rx_components,
         "connection": conn.text, "connection_malformed": conn.counters.malformed,
         "connection_datagrams": conn.counters.datagrams,

@@ -18,7 +18,7 @@ from gcs.clock import ManualClock
 from gcs.link.adapters import PreflightError, make_adapter
 from gcs.link.codec import Codec, M, decode_datagram
 from gcs.link.connection import MavConnection
-from gcs.link.streams import REQUESTED_HZ
+from gcs.link.streams import REQUESTED_HZ, UNREAD
 from gcs.link.vehicle import LinkTimeout, VehicleLink
 
 LAT, LON = 473977420, 85455940
@@ -108,16 +108,19 @@ def fly(body, autopilot: int = M.MAV_AUTOPILOT_PX4, vehicle_type: int = M.MAV_TY
 
 def test_preflight_asks_for_every_stream_and_waits_for_position_home_and_battery():
     """ArduCopter streams nothing until asked and PX4's Normal link sends its local position
-    at 1 Hz: the ground asks for each message it reads; the position comes tens of seconds
-    after boot on real firmware, so preflight waits for it; battery -1 is unknown."""
+    at 1 Hz: the ground asks for each message it reads, and switches off what PX4 streams
+    unasked that it does not read; the position comes tens of seconds after boot on real
+    firmware, so preflight waits for it; battery -1 is unknown."""
     async def body(conn, link, ap, clock):
         conn.heartbeat()
         task = asyncio.ensure_future(ap.preflight())
         await clock.sleep_until(clock.now() + 10.0)  # no position yet: still waiting
         assert not task.done()
         asked = {int(p[0]): p[1] for p in conn.sent(M.MAV_CMD_SET_MESSAGE_INTERVAL)}
-        assert asked == {i: pytest.approx(1e6 / hz) for i, hz in REQUESTED_HZ.items()}
+        assert asked == {**{i: pytest.approx(1e6 / hz) for i, hz in REQUESTED_HZ.items()},
+                         **{i: -1.0 for i in UNREAD}}  # what it does not read: off
         assert set(link.stream_results.values()) == {"ACCEPTED"}
+        assert set(link.streams_off) == {M.mavlink_map[i].msgname for i in UNREAD}
         conn.position(battery=-1)
         s = await task
         assert s.position_valid and s.battery_fraction is None

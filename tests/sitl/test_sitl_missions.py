@@ -134,7 +134,8 @@ def prepare(tmp_path: Path, autopilot: str, start_mission_fleet, run: str = "", 
 
 def check_flown(r: dict, out: Path, autopilot: str, proc) -> None:
     """Every target found by the detectors, every vehicle back, landed and disarmed, every
-    stream granted, the return altitudes staggered, the report and tlogs complete."""
+    stream granted and the unread ones stopped, the return altitudes staggered, the
+    report and tlogs complete."""
     why = proc.stdout[-3000:] + proc.stderr[-3000:]
     assert proc.returncode == 0, why
     assert r["targets_total"] == 3 and r["targets_found"] == 3, why
@@ -144,6 +145,9 @@ def check_flown(r: dict, out: Path, autopilot: str, proc) -> None:
         assert v["phase"] == "done" and v["landed_at_end"] and not v["armed_at_end"], v
         assert v["link"]["stream_requests"] and set(v["link"]["stream_requests"].values()) == {
             "ACCEPTED"}, v["link"]["stream_requests"]
+        # the unread streams are switched off (ArduCopter has no ALTITUDE to switch off)
+        off = {k: a for k, a in v["link"]["streams_off"].items() if k != "ALTITUDE"}
+        assert off and set(off.values()) == {"ACCEPTED"}, v["link"]["streams_off"]
         # the detections came from the companion's camera component, through the autopilot
         assert all(d["component"] == 100 for d in v["detections"]), v["detections"]
         assert v["link"]["components"].get("100") == "CAMERA", v["link"]["components"]
@@ -162,7 +166,12 @@ def check_flown(r: dict, out: Path, autopilot: str, proc) -> None:
     for v in r["vehicle_runs"]:
         msgs = tlog_messages(out / f"vehicle{v['id']}.tlog",
                              ["PARAM_VALUE", "SET_POSITION_TARGET_LOCAL_NED", "HEARTBEAT",
-                              "GLOBAL_POSITION_INT"])
+                              "GLOBAL_POSITION_INT", "ATTITUDE"])
+        # the firmware stopped ATTITUDE on the ground's link: none once setpoints flow
+        first_sp = next(k for k, msg in enumerate(msgs)
+                        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED")
+        assert not [msg for msg in msgs[first_sp:] if msg.get_type() == "ATTITUDE"
+                    and msg.get_srcComponent() == 1]
         # the return climbed to its own altitude (the cone off: RTL_CONE_SLOPE / _ANG 0)
         cone = "RTL_CONE_SLOPE" if autopilot == "ardupilot" else "RTL_CONE_ANG"
         assert [msg.param_value for msg in msgs if msg.get_type() == "PARAM_VALUE"
