@@ -29,7 +29,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gcs.clock import Clock
+from gcs.clock import Clock, next_deadline
 from gcs.deadlines import StreamStats
 from gcs.geo import GeoOrigin, LocalFrame, enu_to_ned
 from gcs.link.adapters.base import AdapterError, Autopilot
@@ -382,7 +382,7 @@ class Agent:
         next_t = self.clock.now()
         while self._streaming and self.record.phase != "search":
             self._send(self._hold)
-            next_t += period
+            next_t = next_deadline(next_t, period, self.clock.now())
             await self.clock.sleep_until(next_t)
 
     def _frame(self, s) -> LocalFrame:
@@ -438,9 +438,7 @@ class Agent:
             if reason is not None:
                 rec.end_reason = reason
                 return
-            next_t += period
-            if next_t < self.clock.now() - 1.0:
-                next_t = self.clock.now()  # more than 1 s behind: skip, do not burst
+            next_t = next_deadline(next_t, period, self.clock.now())
             await self.clock.sleep_until(next_t)
 
     def _tick(self, t: float, abort: asyncio.Event) -> str | None:

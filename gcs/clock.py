@@ -10,6 +10,7 @@ statistics); it never drives behaviour.
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 from typing import Protocol
 
@@ -20,7 +21,7 @@ class Clock(Protocol):
         ...
 
     async def sleep_until(self, t_s: float) -> None:
-        """Return once ``now() >= t_s``."""
+        """Return once ``now() >= t_s``, yielding to the event loop at least once."""
         ...
 
 
@@ -36,9 +37,7 @@ class WallClock:
         return time.monotonic() - self._t0
 
     async def sleep_until(self, t_s: float) -> None:
-        delay = t_s - self.now()
-        if delay > 0:
-            await asyncio.sleep(delay)
+        await asyncio.sleep(max(0.0, t_s - self.now()))  # a deadline passed: yield once
 
 
 class ScaledClock:
@@ -56,9 +55,7 @@ class ScaledClock:
         return (time.monotonic() - self._t0) * self.speedup
 
     async def sleep_until(self, t_s: float) -> None:
-        delay = (t_s - self.now()) / self.speedup
-        if delay > 0:
-            await asyncio.sleep(delay)
+        await asyncio.sleep(max(0.0, (t_s - self.now()) / self.speedup))  # passed: yield once
 
 
 def _monotonic_origin(origin_unix_s: float | None) -> float:
@@ -104,10 +101,25 @@ class ManualClock:
             self._changed = None
 
     async def sleep_until(self, t_s: float) -> None:
+        if self._t >= t_s:
+            await asyncio.sleep(0)  # a deadline passed: yield once, as the other clocks do
         while self._t < t_s:
             if self._changed is None:
                 self._changed = asyncio.Event()
             await self._changed.wait()
+
+
+def next_deadline(next_t: float, period_s: float, now_s: float) -> float:
+    """The periodic deadline after ``next_t``, for a loop that has just run its tick at
+    ``now_s``. Less than a period late, it is the next one in the schedule (due now, or
+    soon: the loop keeps its rate). A period or more late, the ticks missed are skipped,
+    in phase, rather than run back to back: a burst of stale setpoints would hold the
+    event loop from every other stream and tell the vehicle nothing the latest one does
+    not."""
+    next_t += period_s
+    if next_t <= now_s - period_s:
+        next_t += (math.floor((now_s - next_t) / period_s) + 1) * period_s
+    return next_t
 
 
 def perf_timer() -> float:

@@ -21,7 +21,7 @@ import asyncio
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from gcs.clock import Clock, with_deadline
+from gcs.clock import Clock, next_deadline, with_deadline
 from gcs.link.codec import Codec, M
 from gcs.link.commands import CommandSender
 from gcs.link.connection import MavConnection
@@ -105,7 +105,7 @@ class VehicleLink:
             self.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                   M.MAV_STATE_ACTIVE, 3))
             self.stats.heartbeats_sent += 1
-            next_t += HEARTBEAT_PERIOD_S
+            next_t = next_deadline(next_t, HEARTBEAT_PERIOD_S, self.clock.now())
             await self.clock.sleep_until(next_t)
 
     async def command(self, command: int, params: Sequence[float] = (), **kw) -> None:
