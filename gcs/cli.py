@@ -67,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="fly a mission in fast simulated time")
     s.add_argument("mission", type=Path, help="mission file (TOML)")
     s.add_argument("--planner", help=f"override [search].planner ({', '.join(planner_names())})")
-    s.add_argument("--vehicles", type=int, help="fly this many vehicles (see README)")
+    s.add_argument("--vehicles", type=int, help="fly this many vehicles (see docs/flying.md)")
     s.add_argument("--seed", type=int, help="override [sim].seed")
     s.add_argument("--json", type=Path, help="write the metrics JSON here")
     s.add_argument("--no-timing", action="store_true",

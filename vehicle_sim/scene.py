@@ -1,10 +1,10 @@
 """Reading a scene file (``.npz``) for the ground truth the simulated camera sees.
 
-The format is the project's public scene format (see the README): ``prior`` (H, W),
-``cell_size`` (scalar, metres), ``targets`` (K, 2) of [x_m, y_m] in ENU metres from the
-map's lower-left corner, optional ``elevation`` (H, W), ``starts`` (n, 2) and ``name``.
-The map covers [0, W*c) x [0, H*c). This module reads it on its own (``vehicle_sim``
-never imports ``gcs``) and checks what the simulator relies on.
+The format is the project's public scene format (docs/mission-file.md, "Scene file"):
+``prior`` (H, W), ``cell_size`` (scalar, metres), ``targets`` (K, 2) of [x_m, y_m] in
+ENU metres from the map's lower-left corner, optional ``elevation`` (H, W), ``starts``
+(n, 2) and ``name``. The map covers [0, W*c) x [0, H*c). This module reads it on its
+own (``vehicle_sim`` never imports ``gcs``) and checks what the simulator relies on.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class SceneTruth:
 def load_scene(path: str | Path) -> SceneTruth:
     """Load and check a scene file; raises :class:`SceneError` naming the bad array.
 
-    The checks follow the ground service's reader (the README's scene format), so a
+    The checks follow the ground service's reader (docs/mission-file.md's scene format), so a
     file ``gcs`` refuses for its arrays is refused here too.
     """
     p = str(path)

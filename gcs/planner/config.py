@@ -3,8 +3,8 @@
 Every field maps one-to-one to a key of a mission file's ``[search]`` table.
 Defaults follow the paper where it states a value (lookahead 5, Vmax 2 m/s,
 Amax 2 m/s^2, 5 m square footprint, detection rate 1). The values the paper
-leaves open are chosen here; the README's "Planner settings" section gives the
-reasoning for each.
+leaves open are chosen here; docs/mission-file.md ("Planner settings the paper
+leaves open") gives the reasoning for each.
 """
 
 from __future__ import annotations

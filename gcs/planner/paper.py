@@ -256,7 +256,7 @@ class LookaheadPlanner:
         work at the segment's end counts, not the band: the bands follow the work, so the
         boundary between two of them moves back and forth as the two vehicles' paces
         differ, and a lane abandoned half-swept when it changed hands was left as a
-        remnant that one of them later flew back for (the three-UAV tail, README "How the
+        remnant that one of them later flew back for (the three-UAV tail, docs/algorithm.md "How the
         search works", step 5). A segment laid over the whole map (alone, or its band
         done) is dropped too: it may cross every band.
 
