@@ -178,7 +178,12 @@ class ZenohPeerBus:
         return self
 
     def close(self) -> None:
-        """Undeclare everything and close the session (idempotent)."""
+        """Take in what Zenoh still holds (so ``stats`` count every sample that arrived,
+        also after the consumer stopped draining), then undeclare everything and close the
+        session (idempotent)."""
+        if self._session is not None:
+            with contextlib.suppress(zenoh.ZError):
+                self.pump()
         session, self._session = self._session, None
         entities = [*self._publishers.values(), *self._entities]
         self._entities, self._publishers, self._subscribers = [], {}, []

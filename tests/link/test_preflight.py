@@ -261,23 +261,29 @@ def test_px4_takeoff_goes_to_the_altitude_above_the_home_set_at_arming():
     fly(body)
 
 
+async def take_off_to_10_m(conn, ap, climbs) -> None:
+    """Preflight, then a PX4 takeoff to 10 m above a home at 488 m AMSL; ``climbs()`` (a
+    coroutine) plays the vehicle once it accepts NAV_TAKEOFF."""
+    conn.heartbeat()
+    conn.position(home_z=0.0, home_alt_mm=488000)
+    await ap.preflight()
+
+    def on_command(command, p):
+        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            arm_and_set_home(conn, 488000, 0.0)
+        if command == M.MAV_CMD_NAV_TAKEOFF:
+            asyncio.get_running_loop().create_task(climbs())
+
+    conn.on_command = on_command
+    await ap.takeoff(10.0)
+
+
 def test_px4_takeoff_is_over_when_px4_says_so_though_home_moves_in_flight():
     """On PX4 SIH, HOME_POSITION's altitude and local z move by a metre in flight while
     the vehicle holds the AMSL altitude it was sent to: judged by home_z - z the climb
     would never end. PX4 ends it itself, AUTO.TAKEOFF to AUTO.LOITER, and so does the
     ground, with the AMSL altitude still short of the target's acceptance radius."""
     async def body(conn, link, ap, clock):
-        conn.heartbeat()
-        conn.position(home_z=0.0, home_alt_mm=488000)
-        await ap.preflight()
-
-        def on_command(command, p):
-            loop = asyncio.get_running_loop()
-            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-                arm_and_set_home(conn, 488000, 0.0)
-            if command == M.MAV_CMD_NAV_TAKEOFF:
-                loop.create_task(px4_climbs())
-
         async def px4_climbs():
             conn.custom_mode = 4 << 16 | 2 << 24
             conn.heartbeat()
@@ -291,8 +297,7 @@ def test_px4_takeoff_is_over_when_px4_says_so_though_home_moves_in_flight():
             conn.custom_mode = 4 << 16 | 3 << 24
             conn.heartbeat()
 
-        conn.on_command = on_command
-        await ap.takeoff(10.0)
+        await take_off_to_10_m(conn, ap, px4_climbs)
         assert link.state.alt_amsl_m == pytest.approx(497.0)
         assert (link.state.custom_mode >> 24) & 0xFF == 3
 
@@ -303,22 +308,13 @@ def test_px4_takeoff_short_of_the_target_and_still_taking_off_times_out():
     """A vehicle that stays in AUTO.TAKEOFF below the acceptance radius is not taken to be
     up: the wait ends in a one-line timeout naming the climb."""
     async def body(conn, link, ap, clock):
-        conn.heartbeat()
-        conn.position(home_z=0.0, home_alt_mm=488000)
-        await ap.preflight()
+        async def stays_short():
+            conn.custom_mode = 4 << 16 | 2 << 24
+            conn.heartbeat()
+            climb(conn, [(-4.0, 492000), (-9.0, 497100)])  # 0.9 m short
 
-        def on_command(command, p):
-            loop = asyncio.get_running_loop()
-            if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-                arm_and_set_home(conn, 488000, 0.0)
-            if command == M.MAV_CMD_NAV_TAKEOFF:
-                conn.custom_mode = 4 << 16 | 2 << 24
-                loop.call_soon(conn.heartbeat)
-                climb(conn, [(-4.0, 492000), (-9.0, 497100)])  # 0.9 m short
-
-        conn.on_command = on_command
         with pytest.raises(LinkTimeout) as info:
-            await ap.takeoff(10.0)
+            await take_off_to_10_m(conn, ap, stays_short)
         return str(info.value)
 
     text = fly(body)
