@@ -34,7 +34,7 @@ single_thread()
 import numpy as np  # noqa: E402
 
 from gcs.clock import perf_timer  # noqa: E402
-from gcs.mission.generate import generate_scene  # noqa: E402
+from gcs.mission.generators import generate_scene  # noqa: E402
 from gcs.planner.base import VehicleState  # noqa: E402
 from gcs.planner.belief import Belief  # noqa: E402
 from gcs.planner.config import SearchSettings  # noqa: E402

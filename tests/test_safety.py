@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.planner.config import SearchSettings
 from gcs.safety import Fence, PolygonError, SafetyEnvelope, Setpoint, check_polygon, predict
 from gcs.safety.envelope import CorrectionLog

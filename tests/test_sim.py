@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.planner.config import SearchSettings
 from gcs.sim import SimVehicle, simulate
 

@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.mission.network import NetworkSpec
 from gcs.peers.linkmodel import LinkParams, NetworkModel
 from gcs.planner.config import SearchSettings

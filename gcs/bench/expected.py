@@ -132,7 +132,7 @@ def scene_strata(generator: str | None, seed: int, params: Mapping, n_targets: i
     """How a generated scene's ``n_targets`` targets were drawn, or None (a scene read
     from a file has no known truth)."""
     if generator == "intertidal":
-        from gcs.mission.terrain import intertidal_layers
+        from gcs.mission.generators.intertidal import intertidal_layers
 
         layers = intertidal_layers(seed, **params)
         if layers.low_prior is None:

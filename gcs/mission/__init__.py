@@ -5,7 +5,7 @@ gives its :class:`Scene`. Errors are :class:`MissionFileError` / :class:`SceneFi
 whose text is ``"{path}: {field}: {reason}"``.
 """
 
-from gcs.mission.generate import (
+from gcs.mission.generators import (
     GENERATOR_NAMES,
     GeneratorParamError,
     blobs,

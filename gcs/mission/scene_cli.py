@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from gcs.mission._fields import MissionFileError, show
-from gcs.mission.generate import GENERATOR_NAMES, GeneratorParamError, generate_scene
+from gcs.mission.generators import GENERATOR_NAMES, GeneratorParamError, generate_scene
+from gcs.mission.generators.intertidal import resolve_dem_param
 from gcs.mission.scene import Scene, SceneFileError, load_scene, save_scene
 from gcs.mission.schema import Mission, load_mission, load_mission_scene
-from gcs.mission.terrain import resolve_dem_param
 
 
 def add_parser(subparsers: Any) -> None:

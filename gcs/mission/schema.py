@@ -7,7 +7,7 @@ time_budget_s = 3600.0        # required, a positive number of seconds
 
 [scene]                       # exactly one of file / generator
 file = "scene.npz"            # relative to this file's folder (see gcs.mission.scene)
-# generator = "blobs"         # or a generator (gcs.mission.generate),
+# generator = "blobs"         # or a generator (gcs.mission.generators),
 # seed = 1                    #   its seed (a non-negative integer, default 0)
 # width_m = 120               #   and its parameters as further keys
 
@@ -63,7 +63,8 @@ from gcs.mission.flight import (
     parse_run,
     parse_vehicle_flight,
 )
-from gcs.mission.generate import GeneratorParamError, check_generator_params, generate_scene
+from gcs.mission.generators import GeneratorParamError, check_generator_params, generate_scene
+from gcs.mission.generators.intertidal import resolve_dem_param
 from gcs.mission.network import NetworkSpec, ZenohSpec, parse_network, parse_zenoh
 from gcs.mission.safety import (
     SafetySpec,
@@ -212,8 +213,6 @@ def _parse_scene(path: Path, table: dict[str, Any]) -> SceneSpec:
     )
     seed = table.get("seed", 0)
     params = {k: v for k, v in table.items() if k not in ("generator", "seed")}
-    from gcs.mission.terrain import resolve_dem_param  # terrain imports this package
-
     params = resolve_dem_param(params, path.parent)
     try:
         check_generator_params(generator, seed, params)

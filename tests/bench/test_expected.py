@@ -11,8 +11,8 @@ from gcs.bench.expected import (
     expected_find_all,
     scene_strata,
 )
-from gcs.mission.generate import generate_scene
-from gcs.mission.terrain import intertidal_layers
+from gcs.mission.generators import generate_scene
+from gcs.mission.generators.intertidal import intertidal_layers
 from gcs.planner.config import SearchSettings
 from gcs.planner.grid import Grid
 from gcs.sim import SimVehicle, simulate

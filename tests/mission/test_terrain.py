@@ -18,7 +18,7 @@ from gcs.mission import (
     load_mission,
     load_mission_scene,
 )
-from gcs.mission.terrain import (
+from gcs.mission.generators.intertidal import (
     DEFAULTS,
     Normaliser,
     OccurrenceModel,

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.planner.base import PlannerContext, VehicleState
 from gcs.planner.baselines.manjanna import (
     MAX_SWEEPS,

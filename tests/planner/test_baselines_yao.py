@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import label
 
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.planner.base import PlannerContext, VehicleState
 from gcs.planner.baselines.manjanna import MacroGrid
 from gcs.planner.baselines.yao import (

@@ -127,7 +127,7 @@ def test_a_search_on_coarse_cells_does_not_fly_the_same_ground_again(cell_m, lan
     (a footprint looks at every cell whose centre it covers), so 1.0, 1.2 and 1.2 times
     the footprint's width. With lanes misplaced on 2 m and 3 m cells this was 0.15-0.22,
     and 1-2 of 12 targets were found (measured when fixed: 0.99, 1.15, 1.15)."""
-    from gcs.mission.generate import generate_scene
+    from gcs.mission.generators import generate_scene
     from gcs.planner.config import SearchSettings
     from gcs.sim import SimVehicle, simulate
 

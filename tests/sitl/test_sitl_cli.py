@@ -17,7 +17,7 @@ from sitl_helpers import FIRST_INSTANCE, connect, require_sitl, wait_message
 
 from gcs.cli import main
 from gcs.mission import load_mission, load_mission_scene
-from gcs.mission.generate import generate_scene
+from gcs.mission.generators import generate_scene
 from gcs.mission.scene import save_scene
 from gcs.sitl import instance_ports, port_free
 from gcs.sitl_cli import dump_toml

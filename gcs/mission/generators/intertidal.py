@@ -58,15 +58,15 @@ import numpy as np
 from scipy import ndimage
 
 from gcs.mission._fields import show
-from gcs.mission.generate import (
+from gcs.mission.generators.common import (
     MAX_CELLS,
     GeneratorParamError,
-    _block_mean,
-    _check_seed,
-    _check_value,
-    _Param,
-    _sample_targets,
-    _upsample,
+    Param,
+    block_mean,
+    check_seed,
+    check_value,
+    sample_targets,
+    upsample,
 )
 from gcs.mission.scene import MAX_CELL_M, Scene, SceneFileError
 
@@ -75,15 +75,15 @@ _ROUGH_BLOCK_FACTOR, _ROUGH_NOISE_FACTOR = 3.0, 2.0
 _START_INSET_M = 2.5
 
 
-def _num(ok: Any, expected: str, is_int: bool = False) -> _Param:
-    return _Param(is_int=is_int, ok=ok, expected=expected)
+def _num(ok: Any, expected: str, is_int: bool = False) -> Param:
+    return Param(is_int=is_int, ok=ok, expected=expected)
 
 
 _POS_M = _num(lambda v: v > 0, "a positive number of metres")
 _NONNEG_M = _num(lambda v: v >= 0, "a number of metres >= 0")
 _COEF = _num(lambda v: abs(v) <= 100, "a number from -100 to 100")
 _SD = _num(lambda v: 0 <= v <= 5, "a number from 0 to 5")
-NUMERIC_PARAMS: dict[str, _Param] = {
+NUMERIC_PARAMS: dict[str, Param] = {
     "width_m": _POS_M, "height_m": _POS_M, "dem_cell_m": _POS_M,
     "cell_m": _num(lambda v: 0 < v <= MAX_CELL_M,
                    f"a positive number of metres, at most {MAX_CELL_M:g}"),
@@ -169,7 +169,7 @@ def _check_combinations(p: dict[str, Any], given: Mapping[str, Any]) -> None:
 
 def check_intertidal(seed: Any, params: Mapping[str, Any]) -> tuple[int, dict[str, Any]]:
     """Checked seed and full parameter set (defaults filled in); GeneratorParamError."""
-    seed = _check_seed(seed)
+    seed = check_seed(seed)
     for name in params:
         if name not in PARAM_NAMES:
             reason = "unknown parameter of generator 'intertidal'; expected one of "
@@ -181,7 +181,7 @@ def check_intertidal(seed: Any, params: Mapping[str, Any]) -> tuple[int, dict[st
     p = {**DEFAULTS, **params}
     for name, spec in NUMERIC_PARAMS.items():
         if name in params:
-            p[name] = _check_value(name, spec, params[name])
+            p[name] = check_value(name, spec, params[name])
     _check_strings(p, params)
     _check_combinations(p, params)
     return seed, p
@@ -464,9 +464,9 @@ def _prior(rng: np.random.Generator, elev: np.ndarray, p: Mapping[str, Any],
     block_m = float(p["prior_block_m"]) * (_ROUGH_BLOCK_FACTOR if rough else 1.0)
     sd = float(p["prior_noise_sd"]) * (_ROUGH_NOISE_FACTOR if rough else 1.0)
     block = max(1, round(block_m / float(p["cell_m"])))
-    coarse = _block_mean(_density(model.log_intensity(*norm.zs(elev))), block)
+    coarse = block_mean(_density(model.log_intensity(*norm.zs(elev))), block)
     coarse = coarse * rng.lognormal(0.0, sd, size=coarse.shape)
-    prior = _upsample(coarse, block, elev.shape)
+    prior = upsample(coarse, block, elev.shape)
     return prior / prior.sum()
 
 
@@ -502,11 +502,11 @@ def _layers(seed: int, p: Mapping[str, Any]) -> IntertidalLayers:
         low_density = habitat * low / float((habitat * low).sum())
         n_adv = math.floor(share * n + 0.5)
         truth = (1 - share) * habitat + share * low_density
-        targets = np.vstack([_sample_targets(target_rng, habitat, c, n - n_adv),
-                             _sample_targets(target_rng, low_density, c, n_adv)])
+        targets = np.vstack([sample_targets(target_rng, habitat, c, n - n_adv),
+                             sample_targets(target_rng, low_density, c, n_adv)])
     else:
         truth = habitat
-        targets = _sample_targets(target_rng, truth, c, n)
+        targets = sample_targets(target_rng, truth, c, n)
     h_m, w_m = elev.shape[0] * c, elev.shape[1] * c
     scene = Scene(prior=prior, cell_m=c, targets_xy_m=targets, elevation_m=elev,
                   starts_xy_m=_starts(int(p["n_starts"]), w_m, h_m),
