@@ -12,27 +12,17 @@ are reported, with the ratio of the mean wall times.
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.full_stack import fly
 from benchmarks.machine import command_line, emit, header
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "missions" / "demo.toml"
-
-
-def fly(mission: Path, speedup: float, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(mission), "--sim",
-                           "--speedup", str(speedup), "--out", str(out)], cwd=ROOT,
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"gcs run failed ({proc.returncode}): {proc.stderr[-800:]}")
-    return json.loads((out / "report.json").read_text())
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -69,32 +69,33 @@ def message_name(msg_id: int) -> str:
     return cls.msgname if cls is not None else str(msg_id)
 
 
+async def _set_interval(link: VehicleLink, msg_id: int, interval_us: float,
+                        attempts: int) -> str:
+    """SET_MESSAGE_INTERVAL for one message; the answer's name (``ACCEPTED``, ``DENIED``,
+    ..., or ``NO_ANSWER``)."""
+    try:
+        await link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_us),
+                           timeout_s=1.0, attempts=attempts)
+        return "ACCEPTED"
+    except CommandRejected as e:
+        return RESULT_NAMES.get(e.result, str(e.result))
+    except CommandTimeout:
+        return "NO_ANSWER"
+
+
 async def request_streams(link: VehicleLink,
                           rates_hz: dict[int, float] | None = None) -> dict[str, str]:
     """Ask for every stream; returns message name -> result name (``ACCEPTED``,
-    ``DENIED``, ..., or ``NO_ANSWER``), also kept in ``link.stream_results``."""
+    ``DENIED``, ..., or ``NO_ANSWER``), also kept in ``link.stream_results``. Then switch
+    off the :data:`UNREAD` ones (answers in ``link.streams_off``)."""
     out: dict[str, str] = {}
     for msg_id, hz in (rates_hz or REQUESTED_HZ).items():
         name = message_name(msg_id)
-        try:
-            await link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz),
-                               timeout_s=1.0, attempts=3)
-            out[name] = "ACCEPTED"
-        except CommandRejected as e:
-            out[name] = RESULT_NAMES.get(e.result, str(e.result))
-        except CommandTimeout:
-            out[name] = "NO_ANSWER"
+        out[name] = await _set_interval(link, msg_id, 1e6 / hz, attempts=3)
         if out[name] != "ACCEPTED":
             log.warning("vehicle %d: %s at %g Hz: %s", link.sysid, name, hz, out[name])
     link.stream_results.update(out)
     for msg_id in UNREAD:
-        name = message_name(msg_id)
-        try:
-            await link.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, STOP_US),
-                               timeout_s=1.0, attempts=2)
-            link.streams_off[name] = "ACCEPTED"
-        except CommandRejected as e:
-            link.streams_off[name] = RESULT_NAMES.get(e.result, str(e.result))
-        except CommandTimeout:
-            link.streams_off[name] = "NO_ANSWER"
+        link.streams_off[message_name(msg_id)] = await _set_interval(link, msg_id, STOP_US,
+                                                                     attempts=2)
     return out

@@ -244,7 +244,7 @@ class ZenohPeerBus:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         try:
             self._take(str(sample.key_expr), sample.payload.to_bytes())
-        except Exception as e:  # noqa: BLE001 - a callback must never raise into Zenoh
+        except Exception as e:  # noqa: BLE001 - a malformed sample is counted, never raised
             with self._lock:
                 self.stats.malformed += 1
                 self.stats.last_error = f"{type(e).__name__}: {e}"[:200]

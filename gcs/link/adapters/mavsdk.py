@@ -37,7 +37,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from gcs.clock import with_deadline
 from gcs.link.adapters.base import AdapterError, Autopilot
 from gcs.link.adapters.mavsdk_bridge import MavsdkBridge
-from gcs.link.adapters.px4 import Px4Adapter
+from gcs.link.adapters.px4 import Px4Adapter, px4_takeoff_over
 from gcs.link.codec import M
 from gcs.link.telemetry import VehicleTelemetry
 from gcs.link.vehicle import LinkTimeout, VehicleLink
@@ -143,7 +143,10 @@ class MavsdkAdapter(Autopilot):
         armed_at = await self.arm_when_ready()
         await self.home_after_arming(armed_at)
         await self._call("takeoff", action.takeoff)
-        await self.wait_altitude(alt_m, max(self.timeout_s, 20.0 + alt_m))
+        # PX4 climbs to MIS_TAKEOFF_ALT above where it stands: home, set at arming
+        await self.link.wait_for(f"climb to {alt_m:.1f} m above home",
+                                 px4_takeoff_over(self.home_amsl_m() + alt_m),
+                                 max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         clock = self.link.clock

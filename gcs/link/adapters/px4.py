@@ -5,8 +5,9 @@ then OFFBOARD once setpoints have streamed for more than one second.
 The takeoff is over when PX4 says so: its navigator ends AUTO.TAKEOFF once the global
 altitude is within NAV_MC_ALT_RAD of the takeoff altitude and hands over to AUTO.LOITER
 (src/modules/navigator/takeoff.cpp Takeoff::on_active, mode_completed). The ground takes
-either sign: the switch to AUTO.LOITER after AUTO.TAKEOFF, or GLOBAL_POSITION_INT's AMSL
-altitude within NAV_MC_ALT_RAD of the target. It does not judge by HOME_POSITION's local
+either sign (:func:`px4_takeoff_over`, also used by the MAVSDK adapter, which flies PX4):
+the switch to AUTO.LOITER after AUTO.TAKEOFF, or GLOBAL_POSITION_INT's AMSL altitude
+within NAV_MC_ALT_RAD of the target. It does not judge by HOME_POSITION's local
 z: in PX4 SIH SITL flights (build 02e73e3b) HOME_POSITION's z and altitude move by up to
 2 m in flight, their sum staying put, while the AMSL target PX4 flies to does not move.
 
@@ -23,6 +24,8 @@ custom_mode = main << 16 | sub << 24 (main 3 POSCTL, 4 AUTO, 6 OFFBOARD; AUTO su
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from gcs.link.adapters.base import Autopilot
 from gcs.link.codec import M
 from gcs.link.commands import CommandRejected
@@ -38,8 +41,30 @@ NAV_MC_ALT_RAD_M = 0.8
 STREAM_BEFORE_OFFBOARD_S = 1.2
 
 
+def px4_modes(custom_mode: int) -> tuple[int, int]:
+    """(main mode, AUTO sub mode) of a PX4 HEARTBEAT's custom_mode."""
+    return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
+
+def px4_takeoff_over(target_amsl_m: float) -> Callable[[VehicleTelemetry], bool]:
+    """A ``wait_for`` predicate: PX4 has ended a takeoff to ``target_amsl_m`` (switched
+    AUTO.TAKEOFF to AUTO.LOITER, or the AMSL altitude is within NAV_MC_ALT_RAD of it)."""
+    was_taking_off = False
+
+    def over(s: VehicleTelemetry) -> bool:
+        nonlocal was_taking_off
+        main, sub = px4_modes(s.custom_mode)
+        if s.armed and main == MAIN_AUTO and sub == SUB_TAKEOFF:
+            was_taking_off = True
+        elif was_taking_off and s.armed and main == MAIN_AUTO and sub == SUB_LOITER:
+            return True
+        return s.alt_amsl_m is not None and s.alt_amsl_m >= target_amsl_m - NAV_MC_ALT_RAD_M
+
+    return over
+
+
 def px4_mode_name(custom_mode: int) -> str:
-    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    main, sub = px4_modes(custom_mode)
     name = MAIN_NAMES.get(main, str(main))
     return f"{name}.{AUTO_NAMES.get(sub, sub)}" if main == 4 else name
 
@@ -64,19 +89,8 @@ class Px4Adapter(Autopilot):
         target_amsl_m = self.home_amsl_m() + alt_m
         await link.command(M.MAV_CMD_NAV_TAKEOFF,
                            (-1, 0, 0, float("nan"), float("nan"), float("nan"), target_amsl_m))
-        was_taking_off = False
-
-        def taken_off(s: VehicleTelemetry) -> bool:
-            nonlocal was_taking_off
-            main, sub = (s.custom_mode >> 16) & 0xFF, (s.custom_mode >> 24) & 0xFF
-            if s.armed and main == MAIN_AUTO and sub == SUB_TAKEOFF:
-                was_taking_off = True
-            elif was_taking_off and s.armed and main == MAIN_AUTO and sub == SUB_LOITER:
-                return True
-            return s.alt_amsl_m is not None and s.alt_amsl_m >= target_amsl_m - NAV_MC_ALT_RAD_M
-
-        await link.wait_for(f"climb to {alt_m:.1f} m above home", taken_off,
-                            max(self.timeout_s, 20.0 + alt_m))
+        await link.wait_for(f"climb to {alt_m:.1f} m above home",
+                            px4_takeoff_over(target_amsl_m), max(self.timeout_s, 20.0 + alt_m))
 
     async def start_offboard(self) -> None:
         link = self.link
@@ -91,10 +105,10 @@ class Px4Adapter(Autopilot):
                     raise
                 await link.clock.sleep_until(link.clock.now() + 0.5)
         await link.wait_for("OFFBOARD mode",
-                            lambda s: (s.custom_mode >> 16) & 0xFF == MAIN_OFFBOARD, 5.0)
+                            lambda s: px4_modes(s.custom_mode)[0] == MAIN_OFFBOARD, 5.0)
 
     def in_control(self, s: VehicleTelemetry) -> bool:
-        return s.armed and (s.custom_mode >> 16) & 0xFF == MAIN_OFFBOARD
+        return s.armed and px4_modes(s.custom_mode)[0] == MAIN_OFFBOARD
 
     def mode_name(self, s: VehicleTelemetry | None = None) -> str:
         return px4_mode_name((s or self.state).custom_mode)
